@@ -135,3 +135,24 @@ def test_two_hard_missions_run_through_eppo_batch_with_the_feature_table(built_f
         assert sum(s["runs"] for s in safety["per_feature"][f].values()) == n
     assert safety["per_method"]["improved"]["completed"] == 2
     assert "Per feature and method" in (result.out / "report.html").read_text()
+
+
+def test_the_stop_time_of_a_hard_mission_includes_its_planned_detour(tmp_path):
+    """A mission round tall obstacles gets stop_time_factor x its detour at cruise on top of the
+    obstacle-free budget; one without tall obstacles in the way keeps that budget."""
+    r = load_hard_ranges()
+    plan = study(tmp_path, seed=5, samples=40)
+    longer = 0
+    for s in range(40):
+        run = next(x for x in plan.runs if x.sample == s)
+        sc = run.scenario
+        basis = math.ceil(r.stop_time_factor * route_length(sc.route) / sc.cruise_speed + r.stop_time_pad)
+        from orchestrator.studies.batch.fields_hard import planned_detour_length
+        detour = planned_detour_length(sc)
+        assert sc.stop_time == basis + math.ceil(r.stop_time_factor * detour / sc.cruise_speed)
+        if "wall" in run.columns["features"].split("+") and detour > 0.0:
+            # a wall at least wall_length_min long crossed by the route: going round its nearer
+            # end is at least a few metres longer than the straight line
+            longer += 1
+            assert sc.stop_time > basis
+    assert longer >= 5

@@ -11,7 +11,10 @@ One sample draws a whole mission from one ``numpy.random.Generator`` (the study'
    bearing uniform in [0, 360) deg, from the origin;
 2. *cruise speed* uniform in [``speed_min``, ``speed_max``]; the stop time is
    ``stop_time_factor`` x the obstacle-free time (route length / speed) + ``stop_time_pad``,
-   rounded up to whole seconds;
+   rounded up to whole seconds, and once the obstacles are placed :func:`hard_stop_time` adds
+   ``stop_time_factor`` x the detour the field asks for (the shipped commander's planned route
+   round the tall obstacles, less the route, at cruise speed): a mission round long walls is not
+   cut off while it still flies;
 3. *obstacles* by feature, each count drawn with ``Generator.integers`` (both ends included):
    walls (thin long cuboids across the route at an angle to it: square to oblique), clusters
    (groups of cylinders round a point near the route), single obstacles (any shape) on or near
@@ -145,6 +148,22 @@ class HardMission:
     obstacle_names: tuple[str, ...]
     features: tuple[str, ...]            # the features actually placed (FEATURES)
     left_out: int                        # obstacles that found no valid position
+    stop_time_factor: float = 1.0        # HardRanges.stop_time_factor, applied to the detour too
+
+
+def planned_detour_length(scenario) -> float:
+    """Length of the shipped commander's planned route round the scenario's tall obstacles less the
+    route's own length, m (eppo_blocks/commander/route_planner.py; the same for every method)."""
+    from eppo_blocks.commander.avoidance import AvoidanceCommanderBlock
+    s = scenario.with_changes(method="shipped")
+    waypoints = AvoidanceCommanderBlock(s.commander_params()).safety_layer.plan.waypoints
+    return max(0.0, route_length(tuple(waypoints)) - route_length(s.route))
+
+
+def hard_stop_time(mission: HardMission, scenario) -> float:
+    """The mission's stop time with its detour: stop_time + ceil(stop_time_factor x detour / cruise), s."""
+    detour = planned_detour_length(scenario)
+    return mission.stop_time + float(math.ceil(mission.stop_time_factor * detour / mission.cruise_speed))
 
 
 def _u(rng, r: HardRanges, stem: str) -> float:
@@ -307,4 +326,5 @@ def draw_mission(rng: np.random.Generator, r: HardRanges, spray_height: float) -
     names = tuple(f"obstacle {i + 1} ({feature}, {SHAPE_NAMES[ob.shape]})"
                   for i, (ob, feature, _) in enumerate(placer.placed))
     features = tuple(f for f in FEATURES if any(feature == f for _, feature, _ in placer.placed))
-    return HardMission(kind, route, speed, stop_time, obstacles, names, features, placer.left_out)
+    return HardMission(kind, route, speed, stop_time, obstacles, names, features, placer.left_out,
+                       r.stop_time_factor)

@@ -27,6 +27,7 @@ import math
 from pathlib import Path
 
 from orchestrator.flight.metrics import nominal_time
+from orchestrator.studies.batch.fields_hard import planned_detour_length
 from orchestrator.studies.batch.study import Plan, RunSpec
 
 FREE_FILE = "free_times.json"
@@ -63,12 +64,7 @@ def free_spec(spec: RunSpec, index: int) -> RunSpec:
 
 def detour_time(spec: RunSpec) -> float:
     """(planned route length of the shipped commander - route length) / cruise speed, s (module docstring)."""
-    from eppo_blocks.commander.avoidance import AvoidanceCommanderBlock
-    s = spec.scenario.with_changes(method="shipped")
-    waypoints = AvoidanceCommanderBlock(s.commander_params()).safety_layer.plan.waypoints
-    def length(points):
-        return sum(math.hypot(b[0] - a[0], b[1] - a[1]) for a, b in zip(points[:-1], points[1:]))
-    return max(0.0, length(waypoints) - length(s.route)) / s.cruise_speed
+    return planned_detour_length(spec.scenario) / spec.scenario.cruise_speed
 
 
 def load_free_times(out: Path | str) -> dict:

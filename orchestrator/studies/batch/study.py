@@ -100,7 +100,7 @@ from models import model_path
 
 from orchestrator.studies.batch.distributions import Distribution, is_number, parse_distribution
 from orchestrator.studies.batch.fields import FieldPlacementError, load_field_ranges, random_field
-from orchestrator.studies.batch.fields_hard import draw_mission, load_hard_ranges
+from orchestrator.studies.batch.fields_hard import HardMission, draw_mission, hard_stop_time, load_hard_ranges
 from orchestrator.studies.batch.wind import Gust, Wind, gust_peak
 from orchestrator.flight.system import CONTROLLER, PLANT
 
@@ -590,6 +590,7 @@ class Sample:
     factors: dict[Factor, Any]
     changes: dict[str, Any] = field(default_factory=dict)     # other scenario changes (hard missions)
     features: tuple[str, ...] = ()                             # what a hard mission holds (walls, clusters, ...)
+    hard: HardMission | None = None                            # the drawn hard mission (its stop time needs the field)
 
 
 def _hard_sample(study: Study, s: int) -> Sample:
@@ -601,6 +602,7 @@ def _hard_sample(study: Study, s: int) -> Sample:
     features = ", ".join(mission.features) or "no obstacle"
     sample.obstacles, sample.obstacle_names = mission.obstacles, mission.obstacle_names
     sample.features = mission.features
+    sample.hard = mission
     sample.changes = {"route": mission.route, "cruise_speed": mission.cruise_speed, "stop_time": mission.stop_time,
                       "scenario_class": f"hard_{mission.route_kind}",
                       "description": f"hard mission, sample {s}: {mission.route_kind} route, {features}"
@@ -693,6 +695,8 @@ def plan_study(study: Study) -> Plan:
             except ParameterError as exc:
                 raise ParameterError(study.origin, "random.field" if sample.changes else "random.obstacles",
                                      f"sample {s}: {exc}") from None
+            if sample.hard is not None:
+                base = base.with_changes(stop_time=hard_stop_time(sample.hard, base))
         sample.wind = _scenario_wind(study, sample.wind, base)
         base_name = Path(study.library_files[s]).stem if study.library else base.name
         for g, point in enumerate(points):
