@@ -23,7 +23,8 @@ TOML, local metres (``models/field_example.toml``)::
     flow_mode = "constant"               # or "speed": flow proportional to ground speed, off below min_speed
     resume = "projection"                # after an avoidance: "projection", "next_swath" or "breakpoint"
     # optional, defaults in models/mission.toml: line_tolerance, heading_tolerance(_deg), min_speed,
-    # turn_extension, turn_speed, turn_decel, lookahead, lookahead_time, lookahead_min
+    # turn_extension, turn_speed, turn_decel, lookahead, lookahead_time, lookahead_min, keep_line,
+    # skip_clearance
     [[obstacles]]                        # as in a scenario file
     name = "house"
     shape = "cuboid"
@@ -79,6 +80,10 @@ class OptionalSpraying:
     lookahead_time: float = param("s", "look-ahead scheduled as lookahead_time x ground speed (0: constant)",
                                   min=0.0, max=60.0)
     lookahead_min: float = param("m", "least scheduled look-ahead", min=0.5, max=100.0)
+    keep_line: float = param("1", "shipped commander's route layer: 1 keeps each swath's line and detours round "
+                                  "blocked stretches only, 0 the shortest path per leg", min=0.0, max=1.0, integer=True)
+    skip_clearance: float = param("m", "next swath: the direct leg to the next swath is flown once it clears every "
+                                       "obstacle's footprint by this", min=0.0, max=100.0)
 
 
 @dataclass(frozen=True)

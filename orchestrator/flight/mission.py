@@ -69,7 +69,9 @@ def mission_scenario(field: Field, route: CoverageRoute, method: str = "shipped"
            "stop_time": round(stop_time, 9), "step": step, "method": method, "payload": field.payload,
            "cruise_speed": s.speed, "spray_height": s.height, "initial_yaw": math.atan2(e1 - e0, n1 - n0),
            "route": [list(p) for p in route.waypoints], "obstacles": obstacles,
-           "field": {"lookahead": s.lookahead}}
+           "field": {"lookahead": s.lookahead},
+           # the shipped commander keeps the spray lines (design.md section 9; no effect on the paper's fields)
+           "safety": {"plan_keep_line": float(s.keep_line)}}
     scenario = scenario_from_mapping(doc, field.origin)
     logic = SprayLogicParams(segment_spray=route.spray, line_tolerance=s.line_tolerance,
                              heading_tolerance=s.heading_tolerance, min_speed=s.min_speed,

@@ -38,9 +38,9 @@ from orchestrator.reports import Document, Paragraph, Table, write_document
 METHODS = ("improved", "traditional")
 SEED = 20160243
 SPRAYING = {"swath_width": 8.0, "headland_width": 8.0, "height": 3.0, "speed": 5.0, "flow_mode": "speed"}
-COLUMNS = ("field", "apf", "resume", "area_m2", "obstacles", "completed", "job_time_s", "sprayed_percent",
-           "missed_area_m2", "missed_percent", "double_sprayed_area_m2", "chemical_used_L", "min_clearance_m",
-           "violation", "wall_time_s", "error")
+COLUMNS = ("field", "apf", "resume", "area_m2", "obstacles", "completed", "job_time_s", "simulated_s",
+           "sprayed_percent", "missed_area_m2", "missed_percent", "double_sprayed_area_m2", "double_sprayed_percent",
+           "chemical_used_L", "min_clearance_m", "violation", "wall_time_s", "error")
 
 
 @dataclass(frozen=True)
@@ -145,7 +145,29 @@ def paired_ratio(pairs: list[tuple[float, float]]) -> dict:
             math.exp(logs.mean() + half)], "improved_smaller": int(np.sum(r < 1.0)), "median": float(np.median(r))}
 
 
+def censored_job_time(row: dict) -> float:
+    """The job time, or for an unfinished mission the stop time (simulated_s): a lower bound of the
+    time it would have needed (right-censored)."""
+    return row["job_time_s"] if row["completed"] else row["simulated_s"]
+
+
+def finish_table(pairs) -> dict:
+    """Who finished, per pair: both, improved only, traditional only, neither; and the exact
+    two-sided sign test (McNemar) on the discordant pairs."""
+    both = sum(1 for a, b in pairs if a["completed"] and b["completed"])
+    imp = sum(1 for a, b in pairs if a["completed"] and not b["completed"])
+    trad = sum(1 for a, b in pairs if b["completed"] and not a["completed"])
+    p = float(scistats.binomtest(imp, imp + trad, 0.5).pvalue) if imp + trad else None
+    return {"both": both, "improved_only": imp, "traditional_only": trad, "neither": len(pairs) - both - imp - trad,
+            "sign_test_p": p}
+
+
 def study_stats(rows: list[dict]) -> dict:
+    """Per resume rule: paired ratios improved / traditional of the missed area (every pair) and of
+    the job time, (a) over the pairs both finished and (b) over every pair with an unfinished
+    mission's job time censored at its stop time (a lower bound: a pair where neither finished
+    counts as 1, one where only one finished is biased towards 1 against the finisher); who
+    finished, and the sign test on it."""
     out = {}
     for resume in sorted({r["resume"] for r in rows}):
         by = {(r["field"], r["apf"]): r for r in rows if r["resume"] == resume and not r["error"]}
@@ -158,6 +180,8 @@ def study_stats(rows: list[dict]) -> dict:
             "violations": {m: sum(1 for f in fields if by[(f, m)]["violation"]) for m in METHODS},
             "missed_area_ratio": paired_ratio([(a["missed_area_m2"], b["missed_area_m2"]) for a, b in pairs]),
             "job_time_ratio": paired_ratio([(a["job_time_s"], b["job_time_s"]) for a, b in both_done]),
+            "job_time_ratio_censored": paired_ratio([(censored_job_time(a), censored_job_time(b)) for a, b in pairs]),
+            "finished": finish_table(pairs),
             "mean_missed_percent": {m: float(np.mean([by[(f, m)]["missed_percent"] for f in fields])) if fields else None
                                     for m in METHODS},
         }
@@ -188,24 +212,56 @@ def run_study(fields: int, out: Path | str, *, seed: int = SEED, workers: int = 
                 rows.append(row)
                 writer.writerow(row)
                 handle.flush()
+    stats = write_summary(rows, out, fields, seed)
+    log(f"wrote {out / 'runs.csv'}, {out / 'stats.json'}, {out / 'report.html'}")
+    return stats
+
+
+def write_summary(rows: list[dict], out: Path, fields: int, seed: int) -> dict:
+    """stats.json and report.md/html of the rows."""
     stats = {"fields": fields, "seed": seed, "methods": list(METHODS), "by_resume": study_stats(rows)}
     write_json(out / "stats.json", stats)
     doc = Document("Spraying missions: Monte-Carlo over random fields")
     doc.add(Paragraph(f"{fields} random fields (models/mission_field_ranges.toml, seed {seed}), each flown by the "
                       f"improved and the traditional field (paired). Ratios improved / traditional: geometric mean "
-                      f"and 95 % Student t interval on the logarithms; job time over the fields both completed."))
-    rows_t = []
+                      f"and 95 % Student t interval on the logarithms. Job time: over the pairs both finished, and "
+                      f"over every pair with an unfinished mission's job time censored at its stop time (a lower "
+                      f"bound of the time it needed)."))
+    rows_t, rows_f = [], []
     for resume, st in stats["by_resume"].items():
-        for key, label in (("missed_area_ratio", "missed area"), ("job_time_ratio", "job time")):
+        for key, label in (("missed_area_ratio", "missed area"), ("job_time_ratio", "job time (both finished)"),
+                           ("job_time_ratio_censored", "job time (unfinished censored at the stop time)")):
             q = st[key]
             rows_t.append([resume, label, q.get("n"), q.get("geometric_mean"),
                            None if "ci95" not in q else f"{q['ci95'][0]:.3f} - {q['ci95'][1]:.3f}",
                            q.get("improved_smaller")])
+        f = st["finished"]
+        rows_f.append([resume, st["pairs"], f["both"], f["improved_only"], f["traditional_only"], f["neither"],
+                       f["sign_test_p"], st["violations"]["improved"], st["violations"]["traditional"]])
     doc.add(Table(["resume", "metric", "pairs", "geometric mean", "95 % interval", "improved smaller"], rows_t,
                   caption="Paired ratios improved / traditional", digits=3))
+    doc.add(Table(["resume", "pairs", "both finished", "improved only", "traditional only", "neither",
+                   "sign test p", "improved entered an area", "traditional entered an area"], rows_f,
+                  caption="Finished missions per pair (stop time: 1.5 x the route at spraying and turn speed + 120 s)",
+                  digits=3))
     write_document(doc, out)
-    log(f"wrote {out / 'runs.csv'}, {out / 'stats.json'}, {out / 'report.html'}")
     return stats
+
+
+def read_rows(path: Path | str) -> list[dict]:
+    """The rows of a runs.csv written by :func:`run_study`, typed again."""
+    rows = []
+    with open(path, newline="") as handle:
+        for raw in csv.DictReader(handle):
+            row = dict(raw)
+            row["field"] = int(row["field"])
+            for key in ("completed", "violation"):
+                row[key] = row[key] == "True"
+            for key in COLUMNS:
+                if key not in ("field", "apf", "resume", "completed", "violation", "error"):
+                    row[key] = float(row[key]) if row.get(key) not in (None, "", "None") else None
+            rows.append(row)
+    return rows
 
 
 def main(argv=None) -> int:
@@ -215,7 +271,12 @@ def main(argv=None) -> int:
     parser.add_argument("--workers", type=int, default=1)
     parser.add_argument("--resume", nargs="+", default=["projection"], choices=["projection", "next_swath"])
     parser.add_argument("--out", default="out/mission_mc")
+    parser.add_argument("--summarise", action="store_true", help="only recompute stats and report from OUT/runs.csv")
     args = parser.parse_args(argv)
+    if args.summarise:
+        rows = read_rows(Path(args.out) / "runs.csv")
+        write_summary(rows, Path(args.out), len({r["field"] for r in rows}), args.seed)
+        return 0
     run_study(args.fields, args.out, seed=args.seed, workers=args.workers, resumes=tuple(args.resume))
     return 0
 
