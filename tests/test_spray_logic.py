@@ -8,8 +8,9 @@ import pytest
 
 from eppo_blocks.commander.avoidance import AvoidanceCommanderBlock
 from eppo_blocks.commander.params import from_flat, load_field_constants, to_flat, CommanderParams
+from eppo_blocks.commander.obstacles import Obstacle, SHAPE_CUBOID, SHAPE_CYLINDER
 from eppo_blocks.commander.spray_logic import (FLOW_SPEED, RESUME_BREAKPOINT, RESUME_NEXT_SWATH, SprayLogic,
-                                               SprayLogicParams)
+                                               SprayLogicParams, leg_clearance)
 from eppo_blocks.paramfile import ParameterError
 
 # A swath east along x = 0 (0 -> 100 m), a turn north (100 m east -> 8 m north), the next swath back west.
@@ -110,7 +111,7 @@ def test_evaluate_does_not_move_the_state_and_state_round_trips():
     assert s.abandoned == -1
     s.command(2.0, 20.0, 0.0, 4.0, False)
     saved = s.get_state()
-    assert saved == {"segment": 0, "abandoned": 0, "sprayed": True}
+    assert saved == {"segment": 0, "abandoned": 0, "sprayed": True, "skip_to": -1, "skip_from": [0.0, 0.0]}
     t = logic(resume=RESUME_NEXT_SWATH)
     t.set_state(saved)
     assert t.command(0.0, 40.0, 0.0, 4.0, False) == 0.0
@@ -147,3 +148,95 @@ def test_breakpoint_is_refused_with_the_parameter_named():
     with pytest.raises(ParameterError) as info:
         AvoidanceCommanderBlock(_params(SprayLogicParams(segment_spray=FLAGS[:2])))
     assert info.value.key == "waypoint[i].spray"
+
+
+# A swath east along x = 0 (0 -> 100 m) with its lead-out (to 104 m), the U-turn north (8 m), the next
+# swath's lead-in (104 -> 100 m) and the next swath back west: the planner's layout (design.md 9).
+PLANNED = ((0.0, 0.0), (0.0, 100.0), (0.0, 104.0), (8.0, 104.0), (8.0, 100.0), (8.0, 0.0))
+PLANNED_FLAGS = (True, False, False, False, True)
+POLE = Obstacle(SHAPE_CYLINDER, x=-4.0, y=60.0, height=10.0, radius=1.0)      # beside the swath, west of it
+
+
+def test_leg_clearance_against_hand_values():
+    pole = Obstacle(SHAPE_CYLINDER, x=3.0, y=5.0, height=10.0, radius=1.0)
+    assert leg_clearance([pole], 0.0, 0.0, 0.0, 10.0) == pytest.approx(2.0)          # 3 m from the leg, radius 1
+    assert leg_clearance([pole], 0.0, 0.0, 0.0, 2.0) == pytest.approx(math.hypot(3.0, 3.0) - 1.0)   # nearest: the end
+    # a house 10 m (north) x 4 m (east) centred at (20, 0), turned by 90 deg: 4 m north x 10 m east
+    house = Obstacle(SHAPE_CUBOID, x=20.0, y=0.0, height=8.0, width=10.0, length=4.0, heading=math.pi / 2)
+    assert leg_clearance([house], 0.0, -20.0, 0.0, 20.0) == pytest.approx(18.0)       # its south side at x = 18
+    assert leg_clearance([house], 25.0, -20.0, 25.0, 20.0) == pytest.approx(3.0)      # north side at x = 22
+    assert leg_clearance([house], 10.0, 0.0, 30.0, 1.0) == 0.0                         # straight through it
+    assert leg_clearance([house], 30.0, 10.0, 26.0, 6.0) == pytest.approx(math.hypot(4.0, 1.0))   # corner (22, 5)
+    assert leg_clearance([pole, house], 0.0, 0.0, 0.0, 10.0) == pytest.approx(2.0)
+    assert leg_clearance([], 0.0, 0.0, 1.0, 1.0) == math.inf
+
+
+def _planned(obstacles, clearance=5.0):
+    return SprayLogic(PLANNED, 5.0, SprayLogicParams(segment_spray=PLANNED_FLAGS, resume=RESUME_NEXT_SWATH,
+                                                     turn_speed=1.0, turn_decel=0.5, skip_clearance=clearance),
+                      obstacles=obstacles)
+
+
+def test_next_swath_skips_to_the_next_lead_in_once_the_direct_leg_is_clear():
+    s = _planned([POLE])
+    assert s.resume_at[0] == 3                                      # the lead-in (8, 104) -> (8, 100)
+    assert s.command(0.0, 40.0, 0.0, 5.0, False) == 1.0
+    # displaced west round the pole: abandoned; the leg to (8, 104) passes the pole (-4, 60) at
+    # 3.2 m (< 5 m): no skip yet
+    assert s.command(-1.5, 50.0, 0.0, 5.0, False) == 0.0
+    assert s.abandoned == 0 and s.skip_to == -1
+    # past the pole: the leg from (-1.5, 66) clears it by more than 5 m: the skip starts here
+    s.command(-1.5, 66.0, 0.0, 5.0, False)
+    assert s.skip_to == 3 and s.skip_from == (-1.5, 66.0)
+    leg = s.skip_leg(3.0, 80.0)
+    assert (leg.bx, leg.by) == (8.0, 104.0) and leg.length == pytest.approx(math.hypot(9.5, 38.0))
+    # held at the resume segment while flying the leg, nozzle off, slowed before its end
+    assert s.current_segment(3.0, 80.0, 0.0, 5.0) == 3
+    assert s.command(3.0, 80.0, 0.0, 5.0, False) == 0.0
+    sl, _ = leg.along_cross(3.0, 80.0)
+    assert s.speed_limit(3.0, 80.0, 0.0, 5.0) == pytest.approx(math.sqrt(1.0 + 2 * 0.5 * (leg.length - sl - 7.5)))
+    # past the leg's end: the route again, from the lead-in; then the next swath sprays
+    s.command(8.5, 105.0, 0.0, 1.0, False)
+    assert s.skip_to == -1 and s.segment == 3
+    assert s.command(8.0, 99.0, 0.0, -5.0, False) == 1.0 and s.segment == 4
+
+
+def test_next_swath_without_obstacles_list_never_skips():
+    s = SprayLogic(PLANNED, 5.0, SprayLogicParams(segment_spray=PLANNED_FLAGS, resume=RESUME_NEXT_SWATH))
+    s.command(0.0, 40.0, 0.0, 5.0, False)
+    s.command(2.0, 50.0, 0.0, 5.0, False)
+    assert s.abandoned == 0 and s.skip_to == -1 and s.skip_leg(2.0, 50.0) is None
+    t = _planned([POLE], clearance=100.0)                               # never clear enough
+    t.command(0.0, 40.0, 0.0, 5.0, False)
+    t.command(-1.5, 66.0, 0.0, 5.0, False)
+    assert t.abandoned == 0 and t.skip_to == -1
+    t.command(0.0, 101.0, 0.0, 5.0, False)                               # the lead-out as planned
+    assert t.segment == 1
+
+
+def _block(method=0, layer=False):
+    return AvoidanceCommanderBlock(CommanderParams(
+        method=method, route=PLANNED, cruise_speed=5.0, spray_height=3.0, field=load_field_constants(),
+        obstacles=(POLE,), safety_layer=layer,
+        spray_logic=SprayLogicParams(segment_spray=PLANNED_FLAGS, resume=RESUME_NEXT_SWATH, skip_clearance=5.0)))
+
+
+def test_commander_flies_the_direct_leg_of_a_skip():
+    block = _block()
+    m = {"x": 0.0, "y": 40.0, "h": 3.0, "vx": 0.0, "vy": 5.0, "vh": 0.0, "psi": EAST}
+    block.step(m, 0.02)
+    block.step({**m, "x": -1.5, "y": 66.0}, 0.02)                    # displaced, the leg clear: the skip starts
+    out = block.step({**m, "x": -1.0, "y": 68.0}, 0.02)
+    assert out["segment"] == 3 and out["spray_cmd"] == 0.0
+    leg = block.spray_logic.skip_leg(-1.0, 68.0)
+    s, e = leg.along_cross(-1.0, 68.0)
+    lookahead = block.guidance_lookahead(0.0, 5.0)
+    # line of sight on the direct leg (the pole's field, 16 m behind, may add a force: compare the nominal heading)
+    gd = block.evaluate_detail({**m, "x": -1.0, "y": 68.0}).guidance
+    assert gd.psi == pytest.approx(leg.bearing + math.atan(-e / lookahead))
+    assert block.get_state()["spray_logic"]["skip_to"] == 3
+
+
+def test_shipped_commander_does_not_skip():
+    block = _block(layer=True)
+    assert block.spray_logic.obstacles is None

@@ -139,7 +139,9 @@ class AvoidanceCommanderBlock:
         self.spray_logic = None
         if params.spray_logic is not None:            # design.md section 9: the mission's nozzle logic
             from eppo_blocks.commander.spray_logic import SprayLogic
-            self.spray_logic = SprayLogic(params.route, params.cruise_speed, params.spray_logic)
+            # the paper's fields fly the route themselves and may skip it; the shipped layer flies its plan
+            self.spray_logic = SprayLogic(params.route, params.cruise_speed, params.spray_logic,
+                                          obstacles=None if params.safety_layer else params.obstacles)
         self.safety_layer = None
         if params.safety_layer:                       # design.md section 3b: the shipped commander's layer
             from eppo_blocks.commander.safety_layer import SafetyLayer
@@ -200,10 +202,15 @@ class AvoidanceCommanderBlock:
             return self.safety_layer.evaluate(x, y, h, vx, vy, _vh, _psi, dt)
         p, c, state = self.params, self.params.field, self.state
         last = len(self.segments) - 1
-        k = advance_segment(self.segments, state.segment, x, y)
-        gd = nominal_guidance(self.segments, k, x, y, h, cruise_speed=p.cruise_speed, spray_height=p.spray_height,
-                              lookahead=self.guidance_lookahead(vx, vy), k_h=c.k_h, vh_up_max=c.vh_up_max, vh_down_max=c.vh_down_max,
-                              approach_distance=c.approach_distance)
+        leg = self.spray_logic.skip_leg(x, y) if self.spray_logic is not None else None
+        if leg is None:
+            k = advance_segment(self.segments, state.segment, x, y)
+            route = self.segments
+        else:                   # a mission's next-swath skip (design.md section 9): the direct leg, index held
+            k, route = self.spray_logic.skip_to, (leg, self.segments[last])
+        gd = nominal_guidance(route, k if leg is None else 0, x, y, h, cruise_speed=p.cruise_speed,
+                              spray_height=p.spray_height, lookahead=self.guidance_lookahead(vx, vy), k_h=c.k_h,
+                              vh_up_max=c.vh_up_max, vh_down_max=c.vh_down_max, approach_distance=c.approach_distance)
         reached = state.goal_reached or (k == last and gd.goal_distance <= c.goal_radius)
         bx, by = math.cos(gd.psi), math.sin(gd.psi)
         if self.params.field.V_source == V_SOURCE_NOMINAL:

@@ -313,7 +313,7 @@ def flat_parameter_table() -> list[tuple[str, str, str, str]]:
 # -- the spray logic's flat parameters (design.md section 9, eppo_blocks/commander/spray_logic.py) ----------
 
 SPRAY_REALS = ("line_tolerance", "heading_tolerance", "min_speed", "turn_speed", "turn_decel", "lookahead_time",
-               "lookahead_min")
+               "lookahead_min", "skip_clearance")
 SPRAY_INTEGERS = ("flow_mode", "resume")
 
 
@@ -363,9 +363,11 @@ def _spray_rows() -> list[tuple[str, str, str, str]]:
             ("spray.lookahead_time", "Real", "s", "spray logic: look-ahead = min(lookahead, max(lookahead_min, "
              "lookahead_time |v|)); 0: the constant lookahead; range [0, 60]"),
             ("spray.lookahead_min", "Real", "m", "spray logic: least speed-scheduled look-ahead; range [0.5, 1000]"),
+            ("spray.skip_clearance", "Real", "m", "spray logic, next swath: the direct leg to the next swath is "
+             "flown once it clears every obstacle's footprint by this; range [0, 100]"),
             ("spray.flow_mode", "Integer", "", "spray logic: 0 constant flow, 1 proportional to ground speed"),
             ("spray.resume", "Integer", "", "spray logic: resume after a displacement, 0 projection onto the "
-             "line, 1 next swath")]
+             "line, 1 next swath (the route skips to the next swath's lead-in)")]
     rows += [(f"waypoint[{i}].spray", "Integer", "", f"spray logic: 1 if the segment waypoint[{i}] -> "
               f"waypoint[{i + 1}] is sprayed") for i in range(MAX_WAYPOINTS)]
     return rows

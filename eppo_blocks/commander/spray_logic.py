@@ -18,8 +18,15 @@ happens after a displacement on a swath:
   projection of its position onto the line once within the tolerance (the guidance's
   line-of-sight return, [R6]);
 * ``next_swath`` (1): the rest of the swath is left dry (``abandoned_k``) and spraying resumes
-  on the next sprayed segment (the AGR A22's "next route" choice; the guidance still flies the
-  swath's line);
+  on the next sprayed segment j (the AGR A22's "next route" choice). The route skips there: once
+  the straight leg from the helicopter H to T, the start of the segment r that leads into j (j's
+  lead-in, the last unsprayed segment before j; j itself if there is none), passes every obstacle's
+  ground footprint by at least ``skip_clearance`` (:func:`leg_clearance`), the guidance flies that
+  direct leg (line of sight on the segment H_skip -> T, the commander's segment index held at r)
+  and follows the route from r on once H has passed T's perpendicular. Flown by the paper's fields
+  only (``obstacles`` given); the shipped commander's route layer plans its legs round the
+  obstacles at initialisation and the direct leg would be unplanned, so there the guidance still
+  flies the dry rest of the swath (design.md section 9);
 * ``breakpoint`` (2): reserved for flying back to the breakpoint; the loop refuses it
   (:func:`validate_spray_logic`), see design.md section 9 (with a static obstacle the return
   would meet the same obstacle again).
@@ -47,7 +54,9 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from eppo_blocks.commander.guidance import advance_segment, make_segments
+from eppo_blocks.commander.footprints import footprint_radius, rectangle_corners, rectangle_distance
+from eppo_blocks.commander.guidance import Segment, advance_segment, make_segments
+from eppo_blocks.commander.obstacles import cuboid_local
 from eppo_blocks.frames import wrap_angle
 from eppo_blocks.paramfile import ParameterError
 
@@ -72,13 +81,14 @@ class SprayLogicParams:
     turn_decel: float = 1.0
     lookahead_time: float = 0.0
     lookahead_min: float = 3.0
+    skip_clearance: float = 5.0
 
 
 def check_spray_ranges(p: SprayLogicParams, origin: str, prefix: str = "spray.") -> None:
     """The real parameters' ranges; checked while the logic is off too, so that a bad value is refused."""
     for name, lo, hi in (("line_tolerance", 0.05, 20.0), ("heading_tolerance", 0.01, math.pi / 2),
                          ("min_speed", 0.0, 15.0), ("turn_speed", 0.2, 15.0), ("turn_decel", 0.1, 10.0),
-                         ("lookahead_time", 0.0, 60.0), ("lookahead_min", 0.5, 1e3)):
+                         ("lookahead_time", 0.0, 60.0), ("lookahead_min", 0.5, 1e3), ("skip_clearance", 0.0, 100.0)):
         value = getattr(p, name)
         if not (math.isfinite(value) and lo <= value <= hi):
             raise ParameterError(origin, prefix + name, f"{value!r} is outside [{lo}, {hi}]")
@@ -102,13 +112,72 @@ def validate_spray_logic(p: SprayLogicParams, n_segments: int, origin: str, pref
                                                         "(next swath), design.md section 9")
 
 
-class SprayLogic:
-    """The nozzle command of design.md section 9 (module docstring) for one route."""
+def _point_segment(px: float, py: float, ax: float, ay: float, bx: float, by: float) -> float:
+    """Distance from P to the segment AB."""
+    dx, dy = bx - ax, by - ay
+    d2 = dx * dx + dy * dy
+    t = 0.0 if d2 == 0.0 else min(1.0, max(0.0, ((px - ax) * dx + (py - ay) * dy) / d2))
+    return math.hypot(px - ax - t * dx, py - ay - t * dy)
 
-    def __init__(self, route, cruise_speed: float, p: SprayLogicParams):
+
+def _segment_crosses_box(ob, ax: float, ay: float, bx: float, by: float) -> bool:
+    """Whether AB meets a cuboid's footprint rectangle: AB clipped to the box in the box's frame
+    (Liang-Barsky slab test)."""
+    u0, w0 = cuboid_local(ob, ax - ob.x, ay - ob.y)
+    u1, w1 = cuboid_local(ob, bx - ob.x, by - ob.y)
+    lo, hi = 0.0, 1.0
+    for p0, p1, half in ((u0, u1, 0.5 * ob.width), (w0, w1, 0.5 * ob.length)):
+        d = p1 - p0
+        if d == 0.0:
+            if abs(p0) > half:
+                return False
+            continue
+        t0, t1 = sorted(((-half - p0) / d, (half - p0) / d))
+        lo, hi = max(lo, t0), min(hi, t1)
+        if lo > hi:
+            return False
+    return True
+
+
+def leg_clearance(obstacles, ax: float, ay: float, bx: float, by: float) -> float:
+    """Least distance from the straight leg AB to the obstacles' ground footprints (the widest
+    cross-section of each minimum safety area, :mod:`eppo_blocks.commander.footprints`); 0 when
+    the leg meets one; +inf without obstacles. A disc: the centre's distance to AB less the radius;
+    a rectangle: disjoint convex sets are nearest at a vertex of one of them (Ericson 2005,
+    section 5.1.9), so the least of the ends' distances to it and its corners' distances to AB."""
+    best = math.inf
+    for ob in obstacles:
+        radius = footprint_radius(ob)
+        if radius is not None:
+            d = _point_segment(ob.x, ob.y, ax, ay, bx, by) - radius
+        elif _segment_crosses_box(ob, ax, ay, bx, by):
+            d = 0.0
+        else:
+            d = min([rectangle_distance(ob, ax, ay), rectangle_distance(ob, bx, by)]
+                    + [_point_segment(cx, cy, ax, ay, bx, by) for cx, cy in rectangle_corners(ob)])
+        best = min(best, max(0.0, d))
+    return best
+
+
+class SprayLogic:
+    """The nozzle command of design.md section 9 (module docstring) for one route.
+
+    ``obstacles``: the obstacles the next-swath skip keeps its direct leg clear of; None: the
+    route is never skipped (the shipped commander, whose guidance flies its planned route)."""
+
+    def __init__(self, route, cruise_speed: float, p: SprayLogicParams, obstacles=None):
         self.segments = make_segments(route)
         self.p = p
         self.cruise_speed = cruise_speed
+        self.obstacles = None if obstacles is None else tuple(obstacles)
+        # Per sprayed segment k: the segment r the next-swath skip resumes on (the lead-in of the
+        # next sprayed segment j, else j itself); -1: no later sprayed segment.
+        flags = p.segment_spray
+        self.resume_at = [-1] * len(self.segments)
+        for k in range(len(self.segments)):
+            j = next((i for i in range(k + 1, len(flags)) if flags[i]), -1) if k < len(flags) else -1
+            if j >= 0:
+                self.resume_at[k] = j - 1 if j - 1 > k and not flags[j - 1] else j
         # Allowed speed^2 at each segment's end: turn_speed^2 before a corner over 30 deg, else +inf.
         segs = self.segments
         self.corner_v2 = [p.turn_speed ** 2 if k + 1 < len(segs) and abs(wrap_angle(segs[k + 1].bearing - segs[k].bearing))
@@ -123,7 +192,9 @@ class SprayLogic:
         end. Never onto an unsprayed one: a closed headland loop starts where the transit after it
         starts, along the same line."""
         p, segs = self.p, self.segments
-        k = advance_segment(segs, self.segment, x, y)
+        if self.skip_leg(x, y) is not None:
+            return self.skip_to                       # flying the direct leg: held at the resume segment
+        k = advance_segment(segs, self.skip_to if self.skip_to >= 0 else self.segment, x, y)
         speed = math.hypot(vx, vy)
         if speed == 0.0:
             return k
@@ -143,10 +214,14 @@ class SprayLogic:
         segment less what the helicopter flies in ``TURN_LAG`` at its speed (its speed lags the
         command)."""
         p = self.p
+        speed = math.hypot(vx, vy)
+        leg = self.skip_leg(x, y)
+        if leg is not None:                           # the direct leg: slow down before its end (a sharp turn)
+            s, _ = leg.along_cross(x, y)
+            return math.sqrt(p.turn_speed ** 2 + 2.0 * p.turn_decel * max(0.0, leg.length - s - TURN_LAG * speed))
         k = self.current_segment(x, y, vx, vy)
         seg = self.segments[k]
         s, e = seg.along_cross(x, y)
-        speed = math.hypot(vx, vy)
         d = max(0.0, seg.length - s - TURN_LAG * speed)
         limit = math.sqrt(self.corner_v2[k] + 2.0 * p.turn_decel * d)
         if not p.segment_spray[k]:
@@ -168,13 +243,37 @@ class SprayLogic:
 
     def reset(self) -> None:
         self.segment, self.abandoned, self.sprayed = 0, -1, False
+        self.skip_to, self.skip_from = -1, (0.0, 0.0)
 
     def get_state(self) -> dict:
-        return {"segment": self.segment, "abandoned": self.abandoned, "sprayed": self.sprayed}
+        return {"segment": self.segment, "abandoned": self.abandoned, "sprayed": self.sprayed,
+                "skip_to": self.skip_to, "skip_from": list(self.skip_from)}
 
     def set_state(self, state) -> None:
         self.segment, self.abandoned = int(state["segment"]), int(state["abandoned"])
         self.sprayed = bool(state["sprayed"])
+        self.skip_to = int(state.get("skip_to", -1))
+        self.skip_from = tuple(float(v) for v in state.get("skip_from", (0.0, 0.0)))
+
+    def skip_leg(self, x: float, y: float) -> Segment | None:
+        """The direct leg of a next-swath skip while the helicopter has not yet passed its end
+        (T's perpendicular); None otherwise (the route as planned)."""
+        if self.skip_to < 0:
+            return None
+        (ax, ay), seg = self.skip_from, self.segments[self.skip_to]
+        if math.hypot(seg.ax - ax, seg.ay - ay) < 1e-6:
+            return None
+        leg = make_segments(((ax, ay), (seg.ax, seg.ay)))[0]
+        return leg if leg.along_cross(x, y)[0] < leg.length else None
+
+    def _skip_now(self, k: int, x: float, y: float) -> bool:
+        """Whether the abandoned segment k is left now: a next swath exists and the direct leg
+        to its lead-in's start clears every obstacle by ``skip_clearance``."""
+        r = self.resume_at[k]
+        if self.obstacles is None or r < 0:
+            return False
+        t = self.segments[r]
+        return leg_clearance(self.obstacles, x, y, t.ax, t.ay) >= self.p.skip_clearance
 
     def command(self, x: float, y: float, vx: float, vy: float, goal_reached: bool, update: bool = True) -> float:
         """spray_cmd for the measurements; ``update`` moves the state on (step) or not (evaluate)."""
@@ -193,6 +292,11 @@ class SprayLogic:
             if not nozzle and p.resume == RESUME_NEXT_SWATH and abs(e) > p.line_tolerance and sprayed_here:
                 abandoned = k
         if update:
+            if self.skip_to >= 0 and self.skip_leg(x, y) is None:
+                self.skip_to = -1                     # the direct leg is flown: the route again from k
+            elif (p.resume == RESUME_NEXT_SWATH and abandoned == k and self.skip_to < 0 and not goal_reached
+                  and self._skip_now(k, x, y)):
+                self.skip_to, self.skip_from = self.resume_at[k], (x, y)
             self.sprayed = nozzle or (self.sprayed and k == self.segment)
             self.segment, self.abandoned = k, abandoned
         if not nozzle:

@@ -77,7 +77,7 @@ def mission_scenario(field: Field, route: CoverageRoute, method: str = "shipped"
                              heading_tolerance=s.heading_tolerance, min_speed=s.min_speed,
                              flow_mode=FLOW_CODES[s.flow_mode], resume=RESUME_CODES[s.resume],
                              turn_speed=s.turn_speed, turn_decel=s.turn_decel, lookahead_time=s.lookahead_time,
-                             lookahead_min=s.lookahead_min)
+                             lookahead_min=s.lookahead_min, skip_clearance=s.skip_clearance)
     try:
         return scenario.with_changes(spray_logic=logic)
     except ParameterError as exc:
@@ -110,12 +110,28 @@ def fly_mission(field: Field, method: str = "shipped", *, engine: str = "blocks"
     started = wallclock.perf_counter()
     run = run_scenario(scenario, engine=engine, fmu_dir=fmu_dir, name=name)
     wall = wallclock.perf_counter() - started
-    res = run.results
+    cov, figures = flown_coverage(field, scenario, run.results)
+    summary = {
+        "name": name, "field": field.name, "apf": method, "resume": field.spraying.resume,
+        "flow_mode": field.spraying.flow_mode, "engine": engine,
+        "route_waypoints": len(route.waypoints), "route_length_m": route.length,
+        "swaths": route.swath_count, "swath_pieces": route.piece_count, "headland_passes": route.headland_passes,
+        "row_angle_deg": math.degrees(route.row_angle), **figures,
+        "min_clearance_m": run.summary["min_clearance_m"], "violation": run.summary["violation"],
+        **cov.summary(), "wall_time_s": wall,
+    }
+    return Mission(field, route, run, cov, summary)
+
+
+def flown_coverage(field: Field, scenario: Scenario, res) -> tuple[CoverageResult, dict]:
+    """The coverage of a flown mission and its figures (design.md section 9) from the recorded
+    results ``res`` of ``scenario`` over ``field``: completed, job time, distance, spraying time,
+    chemical used, tank dry, simulated time."""
     t = res.time
     x, y = res[f"{PLANT}.x"], res[f"{PLANT}.y"]
     nozzle = res[f"{COMMANDER}.spray_cmd"]
     vx, vy = res[f"{PLANT}.vx"], res[f"{PLANT}.vy"]
-    flow_nominal = _nominal_flow(run)
+    flow_nominal = _nominal_flow(scenario)
     flow = np.clip(nozzle, 0.0, 1.0) * flow_nominal
     payload = res[f"{PLANT}.payload"]
     # The nozzle command at sample i holds until sample i+1 (recorded at the same instants):
@@ -124,28 +140,22 @@ def fly_mission(field: Field, method: str = "shipped", *, engine: str = "blocks"
     reached = res[f"{COMMANDER}.goal_reached"] > 0.5
     i_end = int(np.argmax(reached)) if reached.any() else len(t) - 1
     empty = np.flatnonzero(payload <= 0.0)
-    summary = {
-        "name": name, "field": field.name, "apf": method, "resume": field.spraying.resume,
-        "flow_mode": field.spraying.flow_mode, "engine": engine,
-        "route_waypoints": len(route.waypoints), "route_length_m": route.length,
-        "swaths": route.swath_count, "swath_pieces": route.piece_count, "headland_passes": route.headland_passes,
-        "row_angle_deg": math.degrees(route.row_angle),
+    figures = {
         "completed": bool(reached.any()), "job_time_s": float(t[i_end]) if reached.any() else None,
         "flown_distance_m": float(np.sum(np.hypot(np.diff(x[:i_end + 1]), np.diff(y[:i_end + 1])))),
         "spraying_time_s": float(np.sum(np.diff(t[:i_end + 1]) * (nozzle[:i_end] > 0.0))),
-        "chemical_used_L": float((payload[0] - payload[i_end]) / _density(run) * 1e3),
+        "chemical_used_L": float((payload[0] - payload[i_end]) / _density(scenario) * 1e3),
         "tank_empty": bool(empty.size > 0), "tank_empty_at_s": float(t[empty[0]]) if empty.size else None,
-        "min_clearance_m": run.summary["min_clearance_m"], "violation": run.summary["violation"],
-        **cov.summary(), "wall_time_s": wall, "simulated_s": float(t[-1] - t[0]),
+        "simulated_s": float(t[-1] - t[0]),
     }
-    return Mission(field, route, run, cov, summary)
+    return cov, figures
 
 
-def _nominal_flow(run: Run) -> float:
+def _nominal_flow(scenario: Scenario) -> float:
     from eppo_blocks.plant.params import load_plant_params
-    return load_plant_params(run.scenario.payload).spray.spray_flow
+    return load_plant_params(scenario.payload).spray.spray_flow
 
 
-def _density(run: Run) -> float:
+def _density(scenario: Scenario) -> float:
     from eppo_blocks.plant.params import load_plant_params
-    return load_plant_params(run.scenario.payload).spray.liquid_density
+    return load_plant_params(scenario.payload).spray.liquid_density

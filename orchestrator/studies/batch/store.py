@@ -38,7 +38,7 @@ RESULTS = "results.csv"
 MANIFEST = "manifest.json"
 INT_COLUMNS = {"index", "sample", "grid_index", "seed", "n_obstacles", "n_low", "n_tall", "n_gusts",
                "worst_obstacle", "unrecovered_episodes", "yaw_cmd_reversals"}
-BOOL_COLUMNS = {"reached_goal", "violation"}
+BOOL_COLUMNS = {"reached_goal", "violation", "finished", "tank_empty"}     # the last two: mission studies
 TEXT_COLUMNS = {"run_id", "status", "error", "worst_obstacle_shape", "worker", "scenario", "scenario_class", "features"}
 
 
@@ -131,7 +131,7 @@ class ResultStore:
         self.out = Path(out_dir)
         self.plan = plan
         self.fmu_digest = fmu_digest
-        self.columns = table_columns(plan.factor_names)
+        self.columns = table_columns(plan.factor_names, mission=plan.study.mission is not None)
         self.path = self.out / RESULTS
         self.out.mkdir(parents=True, exist_ok=True)
         self._lock = open(self.out / ".lock", "w")

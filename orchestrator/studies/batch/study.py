@@ -6,8 +6,11 @@ A study file (TOML; every key is checked, every error names the file and the key
     description = "..."                # optional
     scenario = "scenario_paper"        # a models/ scenario name, or a path relative to this file; or:
     scenarios = ["scenarios/*.toml"]   # a scenario library: files or glob patterns relative to this file
-                                       #   (exactly one of scenario / scenarios); each scenario is flown at
+                                       #   (exactly one of scenario / scenarios / field); each scenario is flown at
                                        #   every grid point, as sample k (k = its place in the sorted list)
+    field = "field_example"            # or a spraying mission: a field file (models/ name or path); grid factor
+                                       #   resume, obstacles drawn inside the field, mission columns
+                                       #   (orchestrator/studies/mission/batch.py)
     engine = "fmu"                     # optional: "fmu" (the FMUs through fmpy, default) or "blocks"
     seed = 20160243                    # required with [random]: an integer >= 0 (numpy SeedSequence entropy)
 
@@ -105,12 +108,14 @@ from orchestrator.studies.batch.wind import Gust, Wind, gust_peak
 from orchestrator.flight.system import CONTROLLER, PLANT
 
 ENGINES = ("fmu", "blocks")
-TOP_KEYS = ("name", "description", "scenario", "scenarios", "engine", "seed", "set", "grid", "wind", "random", "output")
+TOP_KEYS = ("name", "description", "scenario", "scenarios", "field", "engine", "seed", "set", "grid", "wind", "random",
+            "output")
 RANDOM_KEYS = ("samples", "obstacles", "field", "wind", "gusts", "factors")
 SCENARIO_FACTORS = {"method": str, "payload": (str, float), "cruise_speed": float, "spray_height": float,
                     "start_altitude": float, "initial_yaw": float, "initial_vertical_speed": float,
                     "stop_time": float, "step": float}
 WIND_FACTORS = {"wind.north": "north", "wind.east": "east", "wind.up": "up"}
+MISSION_FACTORS = ("resume",)          # a field base's factors (orchestrator/studies/mission/batch.py)
 FMU_IDENTIFIERS = {PLANT: "HelicopterPlant", CONTROLLER: "BacksteppingController"}
 #: Plant parameters the scenario sets (orchestrator/flight/system.py: plant_start_values) or the wind owns.
 SET_BY_SCENARIO = {"payload_mass": "payload", "x0": "route", "y0": "route", "h0": "start_altitude",
@@ -147,6 +152,8 @@ def factor(name: str, origin: str, key: str) -> Factor:
         return Factor(name, "scenario", name)
     if name in WIND_FACTORS:
         return Factor(name, "wind", WIND_FACTORS[name])
+    if name in MISSION_FACTORS:
+        return Factor(name, "mission", name)
     if name.startswith("field."):
         const = name.removeprefix("field.")
         if const not in FIELD_NAMES:
@@ -164,7 +171,7 @@ def factor(name: str, origin: str, key: str) -> Factor:
             raise ParameterError(origin, key, f"Plant.{var} is set from the scenario's {SET_BY_SCENARIO[var]}; "
                                               f"vary that instead")
         return Factor(name, "fmu", var, comp, info.type)
-    known = list(SCENARIO_FACTORS) + list(WIND_FACTORS) + ["field.<constant>", "Plant.<parameter>",
+    known = list(SCENARIO_FACTORS) + list(WIND_FACTORS) + list(MISSION_FACTORS) + ["field.<constant>", "Plant.<parameter>",
                                                            "Controller.<parameter>"]
     raise ParameterError(origin, key, f"unknown factor {name!r} (known: {', '.join(known)})")
 
@@ -189,6 +196,9 @@ def check_value(fac: Factor, value, origin: str, key: str):
         if not is_number(value) or not math.isfinite(value):
             raise ParameterError(origin, key, f"must be a finite number (m/s), got {value!r}")
         return float(value)
+    if fac.kind == "mission":
+        from orchestrator.studies.mission.batch import check_resume
+        return check_resume(value, origin, key)
     if fac.fmi_type == "Real":
         if not is_number(value) or not math.isfinite(value):
             raise ParameterError(origin, key, f"{fac.component}.{fac.target} is Real: must be a finite number, "
@@ -225,6 +235,9 @@ def apply_factors(base: Scenario, values: Mapping[Factor, Any], origin: str, key
             field_changes[fac.target] = value
         elif fac.kind == "wind":
             wind_axes[fac.target] = value
+        elif fac.kind == "mission":
+            from orchestrator.studies.mission.batch import resume_change
+            changes.update(resume_change(base, value, origin, key))
         else:
             overrides.setdefault(fac.component, {})[fac.target] = value
     what = ", ".join(f"{f.name} = {v!r}" for f, v in values.items())
@@ -276,6 +289,7 @@ class Study:
     library: tuple[Scenario, ...] = ()      # ``scenarios``: every scenario with [set] applied (base = the first)
     library_files: tuple[str, ...] = ()
     hard_ranges: str | None = None          # [random.field]: the hard missions' ranges file
+    mission: Any = None                     # ``field``: the spraying mission (orchestrator/studies/mission/batch.py)
 
     @property
     def factor_names(self) -> list[str]:
@@ -320,9 +334,9 @@ def _number(doc: Mapping, key: str, origin: str, label: str, default=None, minim
 def study_from_mapping(doc: Mapping[str, Any], origin: str, base_dir: Path | str = ".") -> Study:
     """Validate a parsed study document (see the module docstring)."""
     _unknown(doc, TOP_KEYS, origin, "")
-    if ("scenario" in doc) == ("scenarios" in doc):
-        raise ParameterError(origin, "scenario", "give exactly one of scenario (one scenario) and scenarios (a "
-                                                 "scenario library)")
+    if sum(k in doc for k in ("scenario", "scenarios", "field")) != 1:
+        raise ParameterError(origin, "scenario", "give exactly one of scenario (one scenario), scenarios (a "
+                                                 "scenario library) and field (a spraying mission)")
     for key in ("name", "scenario") if "scenario" in doc else ("name",):
         if key not in doc:
             raise ParameterError(origin, key, "missing required key")
@@ -338,7 +352,12 @@ def study_from_mapping(doc: Mapping[str, Any], origin: str, base_dir: Path | str
     if engine not in ENGINES:
         raise ParameterError(origin, "engine", f"must be one of {', '.join(ENGINES)}, got {engine!r}")
     library_files: tuple[str, ...] = ()
-    if "scenarios" in doc:
+    mission = None
+    if "field" in doc:
+        from orchestrator.studies.mission.batch import field_base
+        scenario, mission = field_base(doc["field"], origin, Path(base_dir))
+        library = []
+    elif "scenarios" in doc:
         library_files = _library_files(doc["scenarios"], origin, Path(base_dir))
         library = [_base_scenario(f, origin, Path(base_dir), key=f"scenarios ({f})") for f in library_files]
         scenario = library[0]
@@ -390,13 +409,17 @@ def study_from_mapping(doc: Mapping[str, Any], origin: str, base_dir: Path | str
     obstacles = _table(random, "obstacles", origin, "random.obstacles")
     if obstacles:
         _unknown(obstacles, ("ranges", "count"), origin, "random.obstacles.")
-        ranges_name = obstacles.get("ranges", "batch_field_ranges")
+        ranges_name = obstacles.get("ranges", "batch_field_ranges" if mission is None else "mission_field_ranges")
         if not isinstance(ranges_name, str):
             raise ParameterError(origin, "random.obstacles.ranges", f"must be a models/ file name, got {ranges_name!r}")
-        try:
-            load_field_ranges(ranges_name)
-        except (FileNotFoundError, ParameterError) as exc:
-            raise ParameterError(origin, "random.obstacles.ranges", str(exc)) from None
+        if mission is not None:             # drawn inside the field (the missions' generator)
+            from orchestrator.studies.mission.batch import check_ranges
+            check_ranges(ranges_name, origin)
+        else:
+            try:
+                load_field_ranges(ranges_name)
+            except (FileNotFoundError, ParameterError) as exc:
+                raise ParameterError(origin, "random.obstacles.ranges", str(exc)) from None
         if "count" not in obstacles:
             raise ParameterError(origin, "random.obstacles.count", "missing required key")
         count = parse_distribution(obstacles["count"], origin, "random.obstacles.count", integer=True, minimum=0)
@@ -404,6 +427,9 @@ def study_from_mapping(doc: Mapping[str, Any], origin: str, base_dir: Path | str
     hard_ranges = None
     hard = _table(random, "field", origin, "random.field")
     if hard:
+        if mission is not None:
+            raise ParameterError(origin, "random.field", "a field base keeps its field: draw its obstacles with "
+                                                         "random.obstacles")
         _unknown(hard, ("ranges",), origin, "random.field.")
         if obstacles:
             raise ParameterError(origin, "random.field", "a hard mission draws its own obstacles: give random.field "
@@ -470,7 +496,7 @@ def study_from_mapping(doc: Mapping[str, Any], origin: str, base_dir: Path | str
                  obstacle_count=count, wind=wind, random_wind=random_wind, gusts=gusts,
                  random_factors=tuple(random_factors), traces=traces, trace_interval=interval,
                  base_wind_overrides=tuple(applied.wind_axes.items()), base_overrides=applied.overrides,
-                 library=library, library_files=library_files, hard_ranges=hard_ranges)
+                 library=library, library_files=library_files, hard_ranges=hard_ranges, mission=mission)
 
 
 def _no_repeats(first, second, origin: str, where: str = "grid") -> None:
@@ -548,6 +574,7 @@ class RunSpec:
     engine: str
     trace_interval: float | None
     columns: dict[str, Any] = field(default_factory=dict)    # descriptive columns of the results table
+    mission: Any = None                      # a mission study: the run's field (orchestrator/studies/mission/batch.py)
 
 
 @dataclass
@@ -635,10 +662,14 @@ def draw_sample(study: Study, s: int) -> Sample:
     if study.obstacle_count is not None:
         rng = sample_rng(study.seed, s, PART_OBSTACLES)
         count = study.obstacle_count.sample(rng)
-        try:
-            obstacles, names = random_field(rng, _ranges(study.obstacle_ranges), study.base.route, count)
-        except FieldPlacementError as exc:
-            raise ParameterError(study.origin, "random.obstacles.count", f"sample {s}: {exc}") from None
+        if study.mission is not None:
+            from orchestrator.studies.mission.batch import draw_obstacles
+            obstacles, names = draw_obstacles(study.mission, rng, study.obstacle_ranges, count, study.origin, s)
+        else:
+            try:
+                obstacles, names = random_field(rng, _ranges(study.obstacle_ranges), study.base.route, count)
+            except FieldPlacementError as exc:
+                raise ParameterError(study.origin, "random.obstacles.count", f"sample {s}: {exc}") from None
     wind = study.wind
     if study.random_wind is not None:
         rng = sample_rng(study.seed, s, PART_WIND)
@@ -716,6 +747,9 @@ def plan_study(study: Study) -> Plan:
                            scenario=scenario, overrides=overrides, wind=wind, engine=study.engine,
                            trace_interval=study.trace_interval if study.traces else None)
             spec.columns = describe_run(spec, study, base_name, sample.features)
+            if study.mission is not None:
+                from orchestrator.studies.mission.batch import run_field
+                spec.mission = run_field(study.mission, scenario)
             runs.append(spec)
     return Plan(study, runs)
 

@@ -90,11 +90,25 @@ def random_field(f: int, seed: int = SEED, ranges: FieldRanges | None = None, at
         corners.append([round(u * c - v * s, 3), round(u * s + v * c, 3)])
     doc = {"name": f"mc_field_{f:03d}", "boundary": corners, "payload": 16.0, "spraying": dict(SPRAYING)}
     base = field_from_mapping(doc, f"random field {f}")
-    room = inner_area(base).buffer(-r.edge_clearance)
     count = int(rng.integers(int(r.obstacles_min), int(r.obstacles_max) + 1))
+    return place_obstacles(base, rng, r, count, attempts)
+
+
+KINDS = ("house", "tree line", "power pole")
+
+
+def place_obstacles(base: Field, rng: np.random.Generator, r: FieldRanges, count: int, attempts: int = 200) -> Field:
+    """``base`` with ``count`` (at most 3) new obstacles in place of its own: a house, a tree line and
+    a pole, in that order, each placed at random in the inner area shrunk by ``edge_clearance``
+    (headland, swath extensions and route waypoints stay clear) and ``obstacle_gap`` from the others;
+    one that finds no place in ``attempts`` draws is left out."""
+    if not 0 <= count <= len(KINDS):
+        raise ValueError(f"{count} obstacles asked for; the field generator places 0 to {len(KINDS)} "
+                         f"(a house, a tree line, a pole)")
+    doc = _field_document(base)
+    room = inner_area(base).buffer(-r.edge_clearance)
     obstacles = []
-    kinds = ("house", "tree line", "power pole")[:count]
-    for kind in kinds:
+    for kind in KINDS[:count]:
         for _ in range(attempts):
             if room.is_empty:
                 break
@@ -110,7 +124,7 @@ def random_field(f: int, seed: int = SEED, ranges: FieldRanges | None = None, at
             else:
                 entry = {"shape": "cylinder", "radius": r.pole_radius, "height": r.pole_height}
             entry.update(name=kind, x=float(x), y=float(y))
-            trial = field_from_mapping({**doc, "obstacles": obstacles + [entry]}, f"random field {f}")
+            trial = field_from_mapping({**doc, "obstacles": obstacles + [entry]}, base.origin)
             prints = obstacle_footprints(trial)
             if not room.contains(prints[-1]):
                 continue
@@ -118,7 +132,16 @@ def random_field(f: int, seed: int = SEED, ranges: FieldRanges | None = None, at
                 continue
             obstacles.append(entry)
             break
-    return field_from_mapping({**doc, "obstacles": obstacles}, f"random field {f}")
+    placed = field_from_mapping({**doc, "obstacles": obstacles}, base.origin)
+    return base.with_changes(obstacles=placed.obstacles, obstacle_names=placed.obstacle_names)
+
+
+def _field_document(field: Field) -> dict:
+    """A field document with ``field``'s boundary and spraying settings, without obstacles (to
+    validate the drawn obstacles the way a field file's are)."""
+    return {"name": field.name, "boundary": [list(p) for p in field.boundary], "payload": field.payload,
+            "spraying": {"swath_width": field.spraying.swath_width, "headland_width": field.spraying.headland_width,
+                         "height": field.spraying.height, "speed": field.spraying.speed}}
 
 
 def _fly(task) -> dict:
