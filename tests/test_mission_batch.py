@@ -1,5 +1,5 @@
 """Spraying missions as the base of `eppo batch` studies (design.md section 9,
-orchestrator/studies/mission/batch.py): the field key, the resume factor, obstacles drawn inside the
+orchestrator/flight/mission_study.py): the field key, the resume factor, obstacles drawn inside the
 field, the mission columns and the report's section; a tiny field flown end to end."""
 from __future__ import annotations
 
@@ -19,7 +19,7 @@ from orchestrator.flight.mission import fly_mission
 from orchestrator.studies.batch.run import run_batch
 from orchestrator.studies.batch.store import read_table
 from orchestrator.studies.batch.study import load_study, plan_study
-from orchestrator.studies.mission.batch import MISSION_COLUMNS
+from orchestrator.flight.mission_study import MISSION_COLUMNS
 
 TINY_FIELD = """
 name = "tiny"

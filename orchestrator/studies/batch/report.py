@@ -350,8 +350,8 @@ def write_report(plan: Plan, out: Path | str) -> dict:
     stats = compute_stats(plan, rows, out)
     fair_columns(plan, rows, load_free_times(out))       # the fair time criterion (free_time.py)
     stats["safety"] = safety_stats(plan, rows)
-    if plan.study.mission is not None:           # a spraying mission study (orchestrator/studies/mission/batch.py)
-        from orchestrator.studies.mission.batch import mission_stats
+    if plan.study.mission is not None:           # a spraying mission study (orchestrator/flight/mission_study.py)
+        from orchestrator.flight.mission_study import mission_stats
         stats["mission"] = mission_stats(plan, rows)
     write_json(out / "stats.json", stats)
     by_id = {r["run_id"]: r for r in rows}
@@ -399,7 +399,7 @@ def report_document(stats: dict, figures: dict[str, Path]) -> Document:
         doc.section("Execution").add(_execution(stats["execution"]))
     doc.section("Per grid point").add(_grid_points_table(stats["groups"]))
     if "mission" in stats:
-        from orchestrator.studies.mission.batch import mission_section
+        from orchestrator.flight.mission_study import mission_section
         mission_section(doc.section("Spraying missions"), stats["mission"])
     if stats["paired"]:
         doc.section("Paired ratios: improved / traditional on the same fields").add(

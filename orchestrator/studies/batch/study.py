@@ -10,7 +10,7 @@ A study file (TOML; every key is checked, every error names the file and the key
                                        #   every grid point, as sample k (k = its place in the sorted list)
     field = "field_example"            # or a spraying mission: a field file (models/ name or path); grid factor
                                        #   resume, obstacles drawn inside the field, mission columns
-                                       #   (orchestrator/studies/mission/batch.py)
+                                       #   (orchestrator/flight/mission_study.py)
     engine = "fmu"                     # optional: "fmu" (the FMUs through fmpy, default) or "blocks"
     seed = 20160243                    # required with [random]: an integer >= 0 (numpy SeedSequence entropy)
 
@@ -115,7 +115,7 @@ SCENARIO_FACTORS = {"method": str, "payload": (str, float), "cruise_speed": floa
                     "start_altitude": float, "initial_yaw": float, "initial_vertical_speed": float,
                     "stop_time": float, "step": float}
 WIND_FACTORS = {"wind.north": "north", "wind.east": "east", "wind.up": "up"}
-MISSION_FACTORS = ("resume",)          # a field base's factors (orchestrator/studies/mission/batch.py)
+MISSION_FACTORS = ("resume",)          # a field base's factors (orchestrator/flight/mission_study.py)
 FMU_IDENTIFIERS = {PLANT: "HelicopterPlant", CONTROLLER: "BacksteppingController"}
 #: Plant parameters the scenario sets (orchestrator/flight/system.py: plant_start_values) or the wind owns.
 SET_BY_SCENARIO = {"payload_mass": "payload", "x0": "route", "y0": "route", "h0": "start_altitude",
@@ -197,7 +197,7 @@ def check_value(fac: Factor, value, origin: str, key: str):
             raise ParameterError(origin, key, f"must be a finite number (m/s), got {value!r}")
         return float(value)
     if fac.kind == "mission":
-        from orchestrator.studies.mission.batch import check_resume
+        from orchestrator.flight.mission_study import check_resume
         return check_resume(value, origin, key)
     if fac.fmi_type == "Real":
         if not is_number(value) or not math.isfinite(value):
@@ -236,7 +236,7 @@ def apply_factors(base: Scenario, values: Mapping[Factor, Any], origin: str, key
         elif fac.kind == "wind":
             wind_axes[fac.target] = value
         elif fac.kind == "mission":
-            from orchestrator.studies.mission.batch import resume_change
+            from orchestrator.flight.mission_study import resume_change
             changes.update(resume_change(base, value, origin, key))
         else:
             overrides.setdefault(fac.component, {})[fac.target] = value
@@ -289,7 +289,7 @@ class Study:
     library: tuple[Scenario, ...] = ()      # ``scenarios``: every scenario with [set] applied (base = the first)
     library_files: tuple[str, ...] = ()
     hard_ranges: str | None = None          # [random.field]: the hard missions' ranges file
-    mission: Any = None                     # ``field``: the spraying mission (orchestrator/studies/mission/batch.py)
+    mission: Any = None                     # ``field``: the spraying mission (orchestrator/flight/mission_study.py)
 
     @property
     def factor_names(self) -> list[str]:
@@ -354,7 +354,7 @@ def study_from_mapping(doc: Mapping[str, Any], origin: str, base_dir: Path | str
     library_files: tuple[str, ...] = ()
     mission = None
     if "field" in doc:
-        from orchestrator.studies.mission.batch import field_base
+        from orchestrator.flight.mission_study import field_base
         scenario, mission = field_base(doc["field"], origin, Path(base_dir))
         library = []
     elif "scenarios" in doc:
@@ -413,7 +413,7 @@ def study_from_mapping(doc: Mapping[str, Any], origin: str, base_dir: Path | str
         if not isinstance(ranges_name, str):
             raise ParameterError(origin, "random.obstacles.ranges", f"must be a models/ file name, got {ranges_name!r}")
         if mission is not None:             # drawn inside the field (the missions' generator)
-            from orchestrator.studies.mission.batch import check_ranges
+            from orchestrator.flight.mission_study import check_ranges
             check_ranges(ranges_name, origin)
         else:
             try:
@@ -574,7 +574,7 @@ class RunSpec:
     engine: str
     trace_interval: float | None
     columns: dict[str, Any] = field(default_factory=dict)    # descriptive columns of the results table
-    mission: Any = None                      # a mission study: the run's field (orchestrator/studies/mission/batch.py)
+    mission: Any = None                      # a mission study: the run's field (orchestrator/flight/mission_study.py)
 
 
 @dataclass
@@ -663,7 +663,7 @@ def draw_sample(study: Study, s: int) -> Sample:
         rng = sample_rng(study.seed, s, PART_OBSTACLES)
         count = study.obstacle_count.sample(rng)
         if study.mission is not None:
-            from orchestrator.studies.mission.batch import draw_obstacles
+            from orchestrator.flight.mission_study import draw_obstacles
             obstacles, names = draw_obstacles(study.mission, rng, study.obstacle_ranges, count, study.origin, s)
         else:
             try:
@@ -748,7 +748,7 @@ def plan_study(study: Study) -> Plan:
                            trace_interval=study.trace_interval if study.traces else None)
             spec.columns = describe_run(spec, study, base_name, sample.features)
             if study.mission is not None:
-                from orchestrator.studies.mission.batch import run_field
+                from orchestrator.flight.mission_study import run_field
                 spec.mission = run_field(study.mission, scenario)
             runs.append(spec)
     return Plan(study, runs)

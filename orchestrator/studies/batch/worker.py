@@ -59,7 +59,7 @@ ERROR_CELL_MAX = 2000
 
 def table_columns(factor_names, mission: bool = False) -> list[str]:
     """The results table's columns, in order (a mission study's columns after the metrics)."""
-    from orchestrator.studies.mission.batch import MISSION_COLUMNS
+    from orchestrator.flight.mission_study import MISSION_COLUMNS
     return [*HEAD_COLUMNS, *factor_names, *DESCRIPTION_COLUMNS, *STATUS_COLUMNS, *METRIC_COLUMNS,
             *(MISSION_COLUMNS if mission else ()), *TIMING_COLUMNS]
 
@@ -262,8 +262,8 @@ def execute_run(spec: RunSpec, source: FmuSource | None) -> RunOutcome:
                     rt.close()
         summary = summarise(spec.run_id, spec.scenario, system, results, spec.engine, results.wall_time_s)
         row.update(status="ok", error="", **metrics_of(summary))
-        if spec.mission is not None:        # a spraying mission: its coverage (orchestrator/studies/mission/batch.py)
-            from orchestrator.studies.mission.batch import mission_row
+        if spec.mission is not None:        # a spraying mission: its coverage (orchestrator/flight/mission_study.py)
+            from orchestrator.flight.mission_study import mission_row
             row.update(mission_row(spec.mission, spec.scenario, results))
     except Exception as exc:                   # noqa: BLE001 - recorded in the row and returned in full
         results = getattr(exc, "results", results)

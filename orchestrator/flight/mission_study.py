@@ -8,7 +8,7 @@ spray flags, the field's spray logic, its obstacles, the stop time of the route)
 * ``method`` (improved, traditional, shipped) is a grid factor as for any scenario, and ``resume``
   (projection, next_swath) is the mission's factor: the spray logic's resume rule;
 * ``[random.obstacles]`` draws the obstacles inside the field with the missions' Monte-Carlo
-  generator (:func:`orchestrator.studies.mission.montecarlo.place_obstacles`: a house, a tree line,
+  generator (:func:`orchestrator.flight.mission_fields.place_obstacles`: a house, a tree line,
   a pole in the inner area shrunk by ``edge_clearance``), ``ranges`` a models/ file of that layout
   (default ``mission_field_ranges``), ``count`` 0 to 3;
 * every row gets the mission's columns (:data:`MISSION_COLUMNS`: finished, job time, sprayed,
@@ -17,16 +17,20 @@ spray flags, the field's spray logic, its obstacles, the stop time of the route)
   the grid, the paired ratios improved / traditional of the missed area and the job time.
 
 The hooks in the batch machinery (orchestrator/studies/batch/) are small: the study's ``field`` key,
-the ``resume`` factor, the obstacle draw, the worker's extra columns, the report's section.
+the ``resume`` factor, the obstacle draw, the worker's extra columns, the report's section. This
+module lives in the shared room ``orchestrator.flight`` because the studies import each other only
+through it (tests/test_architecture.py).
 """
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Mapping
 
 import numpy as np
+from scipy import stats as scistats
 
 from eppo_blocks.commander.spray_logic import RESUME_CODES
 from eppo_blocks.mission.field import Field, load_field
@@ -83,7 +87,7 @@ def resume_change(base: Scenario, value: str, origin: str, key: str) -> dict:
 
 
 def check_ranges(name: str, origin: str) -> None:
-    from orchestrator.studies.mission.montecarlo import load_ranges
+    from orchestrator.flight.mission_fields import load_ranges
     try:
         load_ranges(name)
     except (FileNotFoundError, ParameterError) as exc:
@@ -93,7 +97,7 @@ def check_ranges(name: str, origin: str) -> None:
 def draw_obstacles(mission: MissionBase, rng: np.random.Generator, ranges: str, count: int, origin: str,
                    sample: int) -> tuple[tuple, tuple]:
     """The obstacles of one sample, drawn inside the field (module docstring)."""
-    from orchestrator.studies.mission.montecarlo import load_ranges, place_obstacles
+    from orchestrator.flight.mission_fields import load_ranges, place_obstacles
     try:
         field = place_obstacles(mission.field, rng, load_ranges(ranges), count)
     except ValueError as exc:
@@ -116,6 +120,17 @@ def mission_row(field: Field, scenario: Scenario, results) -> dict:
             **{k: summary[k] for k in MISSION_COLUMNS if k in summary}}
 
 
+def paired_ratio(pairs: list[tuple[float, float]]) -> dict:
+    """Geometric mean of a / b over the pairs with the 95 % Student t interval on the logarithms."""
+    r = np.array([a / b for a, b in pairs if a is not None and b is not None and a > 0 and b > 0], float)
+    if len(r) < 2:
+        return {"n": int(len(r))}
+    logs = np.log(r)
+    half = float(scistats.t.ppf(0.975, len(r) - 1)) * float(logs.std(ddof=1)) / math.sqrt(len(r))
+    return {"n": int(len(r)), "geometric_mean": math.exp(logs.mean()), "ci95": [math.exp(logs.mean() - half),
+            math.exp(logs.mean() + half)], "improved_smaller": int(np.sum(r < 1.0)), "median": float(np.median(r))}
+
+
 # -- the report --------------------------------------------------------------------------------------
 
 def _mean(values) -> float | None:
@@ -128,7 +143,6 @@ def mission_stats(plan, rows: list[dict]) -> dict:
     with ``method`` in the grid, the paired ratios improved / traditional (same sample, same other
     factors) of the missed area and of the job time (pairs both finished; and every pair with an
     unfinished mission censored at its stop time)."""
-    from orchestrator.studies.mission.montecarlo import paired_ratio
     by_id = {r["run_id"]: r for r in rows if r.get("status") == "ok"}
     points: dict[int, dict] = {}
     for spec in plan.runs:
@@ -192,6 +206,3 @@ def mission_section(section, stats: Mapping) -> None:
         section.add(Table(["cell", "ratio improved / traditional", "pairs", "geometric mean", "95 % interval"], out,
                           caption="Paired mission ratios (geometric mean, Student t on the logarithms)", digits=3))
 
-
-def is_mission_study(study) -> bool:
-    return getattr(study, "mission", None) is not None
