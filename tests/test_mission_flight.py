@@ -63,3 +63,22 @@ def test_the_fmus_fly_the_same_mission_as_the_blocks_engine(flown):
     for name in ("Commander.spray_cmd", "Commander.speed_cmd", "Plant.payload", "Plant.x", "Plant.y"):
         assert np.max(np.abs(a[name] - b[name])) <= 1e-9, name
     assert a["Commander.spray_cmd"].max() == 1.0 and a["Commander.spray_cmd"].min() == 0.0
+
+
+def test_next_swath_skips_the_dry_rest_of_the_swath_in_the_closed_loop():
+    # Five swaths east along a 150 m strip, a pole on the third swath's line (north 20 m, east 75 m): the
+    # improved field pushes the helicopter off that swath. Under the next-swath rule the route skips to
+    # the next swath's lead-in once the direct leg clears the pole by skip_clearance; with a clearance
+    # it never reaches (100 m) the guidance flies the dry rest of the swath as before.
+    doc = {"name": "strip", "boundary": [[0, 0], [0, 150], [40, 150], [40, 0]], "payload": 10.0,
+           "spraying": {"swath_width": 8.0, "headland_width": 0.0, "height": 3.0, "speed": 4.0,
+                        "row_angle_deg": 90.0, "resume": "next_swath"},
+           "obstacles": [{"name": "pole", "shape": "cylinder", "x": 20.0, "y": 75.0, "height": 10.0, "radius": 1.0}]}
+    field = field_from_mapping(doc, "<test>")
+    skip = fly_mission(field.with_changes(skip_clearance=5.0), "improved").summary
+    stay = fly_mission(field.with_changes(skip_clearance=100.0), "improved").summary
+    assert skip["completed"] and stay["completed"]
+    assert skip["job_time_s"] < stay["job_time_s"] - 10.0                     # measured: 249.4 s against 274.2 s
+    assert skip["flown_distance_m"] < stay["flown_distance_m"] - 20.0         # 808.9 m against 856.8 m
+    assert abs(skip["sprayed_percent"] - stay["sprayed_percent"]) < 5.0       # the same swath left dry
+    assert skip["min_clearance_m"] > 0.0
