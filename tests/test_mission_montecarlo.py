@@ -63,3 +63,23 @@ def test_a_short_study_runs(tmp_path):
     assert json.loads((tmp_path / "out" / "stats.json").read_text())["by_resume"]["projection"]["pairs"] == \
         stats["by_resume"]["projection"]["pairs"]
     assert "Paired ratios" in (tmp_path / "out" / "report.html").read_text()
+
+
+def test_unfinished_missions_are_censored_at_the_stop_time_and_counted():
+    def row(f, apf, done, t, stop, missed):
+        return {"field": f, "apf": apf, "resume": "projection", "completed": done, "job_time_s": t if done else None,
+                "simulated_s": stop, "missed_area_m2": missed, "missed_percent": 1.0, "violation": False, "error": ""}
+    rows = [row(0, "improved", True, 500.0, 800.0, 10.0), row(0, "traditional", True, 400.0, 800.0, 20.0),
+            row(1, "improved", True, 600.0, 900.0, 10.0), row(1, "traditional", False, None, 900.0, 40.0),
+            row(2, "improved", False, None, 700.0, 30.0), row(2, "traditional", False, None, 700.0, 30.0),
+            row(3, "improved", False, None, 650.0, 30.0), row(3, "traditional", True, 640.0, 650.0, 15.0)]
+    st = study_stats(rows)["projection"]
+    assert st["job_time_ratio"] == {"n": 1}                               # both finished: field 0 only
+    c = st["job_time_ratio_censored"]
+    # ratios 500/400, 600/900 (traditional censored at its stop time), 700/700, 650/640
+    logs = [math.log(1.25), math.log(600.0 / 900.0), 0.0, math.log(650.0 / 640.0)]
+    assert c["n"] == 4 and c["geometric_mean"] == pytest.approx(math.exp(sum(logs) / 4))
+    f = st["finished"]
+    assert (f["both"], f["improved_only"], f["traditional_only"], f["neither"]) == (1, 1, 1, 1)
+    assert f["sign_test_p"] == pytest.approx(1.0)                            # 1 against 1 discordant pair
+    assert st["missed_area_ratio"]["n"] == 4
