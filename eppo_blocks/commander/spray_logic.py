@@ -81,7 +81,7 @@ class SprayLogicParams:
     turn_decel: float = 1.0
     lookahead_time: float = 0.0
     lookahead_min: float = 3.0
-    skip_clearance: float = 5.0
+    skip_clearance: float = 25.0
 
 
 def check_spray_ranges(p: SprayLogicParams, origin: str, prefix: str = "spray.") -> None:
