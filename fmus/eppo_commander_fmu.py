@@ -72,6 +72,7 @@ check_table(TABLE)
 _INPUT_NAMES = tuple(v.name for v in INPUTS)
 _PARAMETER_NAMES = tuple(v.name for v in PARAMETERS)
 assert _INPUT_NAMES == INPUT_NAMES
+_PUBLISHED = tuple((name, int if name in INTEGER_OUTPUTS else float) for name in OUTPUT_NAMES)
 assert all((v.fmi_type == "Integer") == (v.name in INTEGER_OUTPUTS) for v in OUTPUTS)
 
 
@@ -88,6 +89,7 @@ class AvoidanceCommander(TableSlave):
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
         self.block: AvoidanceCommanderBlock | None = None
+        self._inputs = self.reader(_INPUT_NAMES)
 
     def initialise(self):
         self.block = self._block()
@@ -113,16 +115,14 @@ class AvoidanceCommander(TableSlave):
 
     def advance(self, current_time, step_size):
         try:
-            outputs = self.block.step(measurements_tuple(self.read(_INPUT_NAMES)), step_size)
+            outputs = self.block.step(measurements_tuple(self._inputs()), step_size)
         except CommanderInputError as exc:
             self.reject(f"AvoidanceCommander {self.instance_name!r} at t={current_time:.6g} s: {exc}")
         self._publish(outputs)
         return True
 
     def _publish(self, outputs):
-        values = self.values
-        for name in OUTPUT_NAMES:
-            values[name] = int(outputs[name]) if name in INTEGER_OUTPUTS else float(outputs[name])
+        self.values.update({name: convert(outputs[name]) for name, convert in _PUBLISHED})
 
     def internal_state(self):
         return self.block.get_state() if self.block is not None else {}

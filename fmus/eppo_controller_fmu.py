@@ -90,6 +90,7 @@ class BacksteppingController(TableSlave):
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
         self.block: ControllerBlock | None = None
+        self._inputs = self.reader(_INPUT_NAMES)
 
     def initialise(self):
         self.block = self._block()
@@ -115,7 +116,7 @@ class BacksteppingController(TableSlave):
             self.reject(f"BacksteppingController {self.instance_name!r} at t={current_time:.6g} s: communication "
                         f"step {step_size:g} s is above step_max = {self.block.params.gains.step_max:g} s")
         try:
-            outputs = self.block.step_values(self.read(_INPUT_NAMES), step_size)
+            outputs = self.block.step_values(self._inputs(), step_size)
         except ControllerInputError as exc:
             self.reject(f"BacksteppingController {self.instance_name!r} at t={current_time:.6g} s: {exc}")
         self.values.update(zip(_OUTPUT_NAMES, outputs))

@@ -97,6 +97,7 @@ class HelicopterPlant(TableSlave):
         super().__init__(**kwargs)
         self.params: PlantParams | None = None
         self.state = None
+        self._inputs = self.reader(_INPUT_NAMES)
 
     def initialise(self):
         self.params, self.state = self._start()
@@ -126,7 +127,7 @@ class HelicopterPlant(TableSlave):
         return params, state
 
     def advance(self, current_time, step_size):
-        u = self.read(_INPUT_NAMES)
+        u = self._inputs()
         try:
             self.state = advance_floats(self.state, u, step_size, self.params)
         except PlantInputError as exc:

@@ -16,6 +16,7 @@ holds the table's values plus whatever the subclass returns from :meth:`TableSla
 from __future__ import annotations
 
 import math
+import operator
 import os
 import sys
 from dataclasses import dataclass
@@ -98,6 +99,17 @@ _CAUSALITY = {"parameter": Fmi2Causality.parameter, "input": Fmi2Causality.input
               "output": Fmi2Causality.output, "local": Fmi2Causality.local}
 
 
+def values_getter(names: Sequence[str]):
+    """``values -> tuple`` of the named entries of a dict (operator.itemgetter, always a tuple)."""
+    names = list(names)
+    if len(names) == 1:
+        name = names[0]
+        return lambda values: (values[name],)
+    if not names:
+        return lambda values: ()
+    return operator.itemgetter(*names)
+
+
 class Rejected(Exception):
     """Raised by :meth:`TableSlave.reject` after the problem is logged; the callback guard
     catches it, so it never reaches pythonfmu."""
@@ -136,6 +148,7 @@ class TableSlave(Fmi2Slave):
         causality = {var.name: var.causality for var in self.TABLE}
         # what may be set once initialised: inputs only (parameters are fixed, FMI 2.0 sec. 2.2.7)
         self._real_inputs = {vr: n for vr, n in self._real_names.items() if causality[n] == "input"}
+        self._get_cache: dict[tuple, Any] = {}     # see get_real
         self._settable = self._real_names
         self.mode = INSTANTIATED
         self.failure: str | None = None          # why initialisation failed, for later calls
@@ -238,6 +251,11 @@ class TableSlave(Fmi2Slave):
         values = self.values
         return [values[name] for name in names]
 
+    def reader(self, names: Sequence[str]):
+        """``() -> tuple`` of the named values (for the step: one C-level call, no list)."""
+        get, values = values_getter(names), self.values
+        return lambda: get(values)
+
     def write(self, names: Sequence[str], numbers: Iterable[float]) -> None:
         self.values.update(zip(names, map(float, numbers)))
 
@@ -246,23 +264,54 @@ class TableSlave(Fmi2Slave):
     # in one dict, so a Real is read or written by name directly). Anything unusual (a value
     # reference that is not a Real, a parameter set after initialisation) goes to the slow
     # path, which logs an fmi2Error naming the variable and never raises.
+    # A host asks for the same lists of references at every step (pythonfmu passes a new list
+    # each time), so the names of a list are looked up once and kept per tuple of references:
+    # one C-level itemgetter call per get, one dict update per set, instead of two dict
+    # lookups per value. The caches hold only lists whose every reference is valid (a Real;
+    # for a set, settable now); they are bounded and emptied when what may be set changes.
+    _CACHE_LIMIT = 64
+
     def get_real(self, vrs):
         if self.mode == INITIALISATION:
             self._refresh_preview()
-        values, names = self.values, self._real_names
-        try:
-            return [float(values[names[vr]]) for vr in vrs]
-        except KeyError:
-            return self._get_slow(vrs, Real, float, math.nan)
+        key = tuple(vrs)
+        getter = self._get_cache.get(key)
+        if getter is None:
+            names = self._real_names
+            if not all(vr in names for vr in key):
+                return self._get_slow(vrs, Real, float, math.nan)
+            getter = self._cache(self._get_cache, key, values_getter([names[vr] for vr in key]))
+        return list(map(float, getter(self.values)))
 
     def set_real(self, vrs, values):
-        table, names = self.values, self._settable
-        try:
-            for vr, value in zip(vrs, values):
-                table[names[vr]] = value
-        except KeyError:
-            self._set_slow(vrs, values, Real, float)
+        key = tuple(vrs)
+        names = self._set_cache.get(key)
+        if names is None:
+            settable = self._settable
+            if not all(vr in settable for vr in key):
+                self._set_slow(vrs, values, Real, float)
+                self._preview_stale = True
+                return
+            names = self._cache(self._set_cache, key, tuple(settable[vr] for vr in key))
+        self.values.update(zip(names, values))
         self._preview_stale = True
+
+    def _cache(self, cache: dict, key: tuple, entry):
+        if len(cache) >= self._CACHE_LIMIT:
+            cache.clear()
+        cache[key] = entry
+        return entry
+
+    @property
+    def _settable(self) -> dict[int, str]:
+        """Value reference -> name of the Reals that may be set now (all before
+        exitInitializationMode, the inputs after it)."""
+        return self.__settable
+
+    @_settable.setter
+    def _settable(self, mapping: dict[int, str]) -> None:
+        self.__settable = mapping
+        self._set_cache = {}
 
     def get_integer(self, vrs):
         if self.mode == INITIALISATION:
