@@ -39,6 +39,7 @@ from pathlib import Path
 KERNELS = (
     "eppo_blocks.frames",
     "eppo_blocks.inputs",
+    "eppo_blocks.plant.mass",
     "eppo_blocks.plant.dynamics",
     "eppo_blocks.controller.outer_loop",
     "eppo_blocks.controller.backstepping",

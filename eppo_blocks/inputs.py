@@ -10,6 +10,12 @@ def checked_inputs(values: Mapping[str, float] | Sequence[float], names: Sequenc
     """``values`` as floats in ``names`` order, from a mapping by name or a sequence.
 
     Raises ``error`` naming the first missing or non-finite input (``what`` names the block)."""
+    if type(values) is tuple or type(values) is list:     # the step's usual call: no ABC check
+        out = [float(v) for v in values]
+        if len(out) == len(names):
+            total = sum(out)
+            if total - total == 0.0:        # all finite (a nan or an inf makes it nan); else named below
+                return out
     if isinstance(values, Mapping):
         missing = [name for name in names if name not in values]
         if missing:

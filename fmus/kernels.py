@@ -43,7 +43,7 @@ CFLAGS = ("-O2", "-fPIC", "-shared", "-ffp-contract=off", "-fno-strict-aliasing"
 #: meant as C types (elsewhere ``x: float`` may receive an array and must stay a Python object).
 DIRECTIVES = {"language_level": "3", "binding": "True", "annotation_typing": "False", "cpow": "True",
               "emit_code_comments": "False"}
-TYPED_ANNOTATIONS = ("eppo_blocks.plant.dynamics", "eppo_blocks.controller.outer_loop", "eppo_blocks.controller.rotor_inversion",
+TYPED_ANNOTATIONS = ("eppo_blocks.plant.mass", "eppo_blocks.plant.dynamics", "eppo_blocks.controller.outer_loop", "eppo_blocks.controller.rotor_inversion",
                      "eppo_blocks.controller.backstepping", "eppo_blocks.commander.obstacles",
                      "eppo_blocks.commander.guidance", "eppo_blocks.commander.safety_filter")
 

@@ -167,6 +167,13 @@ def backstepping_values(phi: float, theta: float, omega, delta1, pi_d_rate, pi_d
     (Gamma^-1)' = :func:`gamma_inverse_rate` and Y = :func:`regressor` are written out term by
     term (their zero entries dropped): at 4 x 4 a numpy product costs more than the arithmetic.
     The results equal the matrix form up to rounding (a test compares them)."""
+    # C doubles when compiled (design.md section 11); Python ignores these annotations.
+    p: float; q: float; r: float; vh: float; d1p: float; d1t: float; d1s: float; d1z: float
+    sf: float; cf: float; st: float; ct: float; tt: float; sf_tt: float; cf_tt: float; sf_ct: float
+    cf_ct: float; sfct: float; cfct: float; dphi: float; dtheta: float; dpsi: float
+    rho0: float; rho1: float; rho2: float; rho3: float; rr0: float; rr1: float; rr2: float; rr3: float
+    ap: float; aq: float; ar: float; av: float; qr: float; pr: float; pq: float
+    Ixx: float; Iyy: float; Izz: float; Ixz: float; m: float
     p, q, r, vh = omega
     d1p, d1t, d1s, d1z = delta1
     sf, cf, st, ct = math.sin(phi), math.cos(phi), math.sin(theta), math.cos(theta)

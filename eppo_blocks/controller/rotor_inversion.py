@@ -95,6 +95,7 @@ def body_velocity(vx: float, vy: float, vh: float, phi: float, theta: float, psi
 
 def _newton_inflow(vi: float, uh2: float, w: float, vh2: float, steps: int) -> float:
     """``steps`` Newton steps on v S - v_h^2 = 0 from ``vi`` (module docstring; the plant's form)."""
+    dw: float; S2: float; den: float; S: float              # C doubles when compiled (design.md 11)
     sqrt = math.sqrt
     for _ in range(steps):
         dw = vi - w
@@ -127,6 +128,8 @@ def _torque_constants(n) -> tuple:
 
 def _torque(Tm: float, uh2: float, w: float, constants: tuple, vi: float | None, steps: int | None):
     """:func:`nominal_torque` on the constants of :func:`_torque_constants`."""
+    CQ: float; DQ: float; vh2_per_T: float; inv_omega: float; k_mu2: float     # C doubles when compiled
+    Tp: float; Qi_hover: float; Q_climb_profile: float; vh2: float; vh: float
     airspeed, CQ, DQ, vh2_per_T, inv_omega, k_mu2, iterations = constants
     Tp = Tm if Tm > 0.0 else 0.0
     Qi_hover = CQ * Tp ** 1.5
@@ -155,6 +158,11 @@ def invert_forces_moments(tau_d, phi: float, theta: float, nominal, iterations: 
                           air_velocity: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> tuple[float, float, float, float]:
     """(Tm, Tt, a, b) that produce tau_d = [L, M, N, Fz] in the nominal model (module docstring);
     ``air_velocity`` is (u, v, w) in body axes for the torque (:func:`nominal_torque`)."""
+    # C doubles when compiled (design.md section 11); Python ignores these annotations.
+    L: float; M: float; N: float; Fz: float; sigma: float; lt: float; xm: float; ym: float; hm: float
+    Cma: float; Cmb: float; sigma_ht: float; sigma_N: float; cfct: float; sfct: float; sigma_sfct: float
+    u_b: float; v_b: float; w_b: float; uh2: float; a: float; b: float; Tt: float; Tm: float
+    sa: float; ca: float; sb: float; cb: float; Tm_pos: float; Qm: float; hm_Tm: float
     L, M, N, Fz = map(float, tau_d)
     n = nominal
     sigma, lt, xm, ym, hm, Cma, Cmb = n.rotor_direction, n.lt, n.xm, n.ym, n.hm, n.Cma, n.Cmb
@@ -203,6 +211,9 @@ def rotor_commands(tau_d, phi: float, theta: float, p: float, q: float, nominal,
     """Step 3 with the saturations of limits.toml (module docstring); ``p``, ``q`` are the rates
     the flapping model is inverted at (:func:`inversion_rates`), ``air_velocity`` the body
     velocity (u, v, w) of the torque model (:func:`body_velocity`)."""
+    Tm_raw: float; Tt_raw: float; a_raw: float; b_raw: float; flap_max: float; Tt_max: float   # C doubles
+    cyclic_max: float; a_d: float; b_d: float; Tm: float; Tt: float; lon_raw: float; lat_raw: float
+    lon: float; lat: float
     n = nominal
     Tm_raw, Tt_raw, a_raw, b_raw = invert_forces_moments(tau_d, phi, theta, n, iterations, air_velocity)
     flap_max, Tt_max, cyclic_max = n.flap_max, n.Tt_max, n.cyclic_max

@@ -14,6 +14,7 @@ from models import model_path
 from eppo_blocks import paramfile
 from eppo_blocks.paramfile import ParameterError, param
 from eppo_blocks.defaults import PAYLOAD
+from eppo_blocks.plant.mass import mass_properties  # noqa: F401 - its home is mass.py (a compiled kernel)
 
 
 @dataclass(frozen=True)
@@ -165,27 +166,6 @@ def check_consistency_parts(airframe: Airframe, payload: Payload, spray: Spray, 
                                                      f"= {capacity:g} kg)")
     if limits.Tm_min >= limits.Tm_max:
         raise ParameterError(origin, "Tm_min", f"must be below Tm_max ({limits.Tm_min} >= {limits.Tm_max})")
-
-
-def mass_properties(airframe: Airframe, payload_mass: float) -> tuple[float, float, float, float, float, float]:
-    """Mass, inertias about the loaded CG and hub heights for a given payload.
-
-    The tank is a lumped cube of side s whose centre lies d = ``tank_offset`` below the
-    empty CG (design.md Appendix A). With m = m_e + m_p the loaded CG sits z_c = m_p d / m
-    below the empty CG, and the parallel-axis theorem gives
-    Ixx = Ixx_e + m_p s^2/6 + (m_e m_p / m) d^2 (same for Iyy), Izz = Izz_e + m_p s^2/6,
-    Ixz unchanged; hub heights above the loaded CG grow by z_c.
-
-    Returns (m, Ixx, Iyy, Izz, hm, ht).
-    """
-    m_e, m_p = airframe.mass_empty, max(payload_mass, 0.0)
-    m = m_e + m_p
-    d, s = airframe.tank_offset, airframe.tank_side
-    z_c = m_p * d / m
-    cube = m_p * s * s / 6.0
-    reduced = m_e * m_p / m * d * d
-    return (m, airframe.Ixx_empty + cube + reduced, airframe.Iyy_empty + cube + reduced,
-            airframe.Izz_empty + cube, airframe.hm + z_c, airframe.ht + z_c)
 
 
 def load_plant_params(payload: str | float = PAYLOAD, *, airframe: str | Path = "airframe",

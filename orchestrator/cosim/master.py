@@ -30,8 +30,10 @@ records every output of every component.
 from __future__ import annotations
 
 import dataclasses
+import gc
 import math
 import time as wallclock
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable, Mapping
@@ -116,7 +118,8 @@ def run(system: System, runtimes: Mapping[str, object], interfaces: Mapping[str,
     try:
         _initialise(system, plan, runtimes)
         recorder.record(0, t, plan.signals, runtimes)
-        _loop(system, plan, runtimes, recorder, progress)
+        with _old_objects_frozen():
+            _loop(system, plan, runtimes, recorder, progress)
     except TerminateRequest as request:
         try:
             stopped = _last_row(system, plan, runtimes, recorder, request)
@@ -131,6 +134,25 @@ def run(system: System, runtimes: Mapping[str, object], interfaces: Mapping[str,
         when = getattr(exc, "time", None)
         raise SimulationError(str(exc), results, when) from exc
     return recorder.results(wallclock.perf_counter() - started)
+
+
+@contextmanager
+def _old_objects_frozen():
+    """The objects that exist before the loop (the interpreter's, the FMUs' and their
+    parameters: hundreds of thousands) are left out of the cyclic collector's scans while it
+    runs (``gc.freeze``); what the steps allocate is collected as before. Each step allocates
+    short-lived tuples and lists, so the collector runs every few steps, and its periodic full
+    collections would walk every old object again (callgrind: 65 000 instructions per step
+    of a paper flight through the FMUs, 8 % of it). Undone on the way out, unless someone
+    had frozen objects before (then their freeze is theirs to undo, and nothing changes)."""
+    if gc.get_freeze_count():
+        yield
+        return
+    gc.freeze()
+    try:
+        yield
+    finally:
+        gc.unfreeze()
 
 
 def check(system: System, interfaces: Mapping[str, Mapping[str, VarInfo]]) -> None:

@@ -39,6 +39,7 @@ class _TypedPort:
         self.vrs = (ctypes.c_uint * self.n)(*vrs)
         self.values = (_CTYPES[fmi_type] * self.n)()
         self.view = np.ctypeslib.as_array(self.values)
+        self.count = ctypes.c_size_t(self.n)            # the call's nvr, converted once
         self.index = np.array(signal_index, dtype=np.intp)
         self.scratch = np.zeros(self.n)
 
@@ -67,8 +68,12 @@ class FmuRuntime:
         self._outputs: list[_TypedPort] = []
         self._watched: list[_TypedPort] = []
         slave = self.instance.slave
-        self._component = slave.component
+        self._component = ctypes.c_void_p(slave.component)
+        self._time, self._step = ctypes.c_double(), ctypes.c_double()   # doStep's arguments, set per call
         raw = getattr(slave, "_functions", None) or {}      # fmpy's ctypes functions, if it has them
+        if raw:
+            raw = hot_path_functions(slave, [*_SET_NAME.values(), *_GET_NAME.values(), "fmi2DoStep"],
+                                     keep_gil=is_python_fmu(self.instance.unzip_dir))
 
         def fn(name):
             if name in raw:
@@ -130,12 +135,13 @@ class FmuRuntime:
             else:
                 np.take(signals, port.index, out=port.scratch)
                 port.view[:] = np.rint(port.scratch) if port.type != "Boolean" else port.scratch != 0
-            status = setter(comp, port.vrs, port.n, port.values)
+            status = setter(comp, port.vrs, port.count, port.values)
             if status > _FMI2_WARNING:
                 self._failed(f"set inputs ({port.type})", _SET_NAME[port.type], status, time)
 
     def step(self, time: float, step: float) -> None:
-        status = self._do_step(self._component, time, step, 1)
+        self._time.value, self._step.value = time, step
+        status = self._do_step(self._component, self._time, self._step, 1)
         if status > _FMI2_WARNING:
             if status == _FMI2_DISCARD:
                 asked, last = self.instance.terminate_requested()
@@ -154,7 +160,7 @@ class FmuRuntime:
     def _get_into(self, ports, dest: np.ndarray, what: str, time: float) -> None:
         comp = self._component
         for port, getter in ports:
-            status = getter(comp, port.vrs, port.n, port.values)
+            status = getter(comp, port.vrs, port.count, port.values)
             if status > _FMI2_WARNING:
                 self._failed(f"{what} ({port.type})", _GET_NAME[port.type], status, time)
             dest[port.index] = port.view
@@ -182,6 +188,36 @@ class FmuRuntime:
 
     def close(self) -> None:
         self.instance.close(remove=False)
+
+
+def is_python_fmu(unzip_dir: Path | str) -> bool:
+    """Whether an extracted FMU is a pythonfmu one (its resources name the slave module)."""
+    return (Path(unzip_dir) / "resources" / "slavemodule.txt").is_file()
+
+
+def hot_path_functions(slave, names: Sequence[str], keep_gil: bool) -> dict[str, object]:
+    """The FMI functions ``names`` of ``slave``'s library as bare ctypes functions for the step.
+
+    fmpy's functions declare ``argtypes``, so ctypes converts every argument with a Python-level
+    ``from_param`` call (four per get or set: about 4 300 instructions per FMI call, 60 000 per
+    step of a paper flight, callgrind). These take no declared argument types: the runtime
+    passes arguments that are ctypes objects of the right type already (the component as a
+    ``c_void_p``, the buffers made at wiring time, ``c_size_t`` counts, ``c_double`` times),
+    which ctypes passes as they are; the result is ``fmi2Status`` (C int).
+
+    ``keep_gil`` (pythonfmu FMUs): through ``ctypes.PyDLL`` on the same library handle the call
+    keeps the GIL. fmpy's ``CDLL`` releases it for the call and a pythonfmu FMU takes it back at
+    once (``PyGILState_Ensure`` in each FMI function of its C++ wrapper). ``PyDLL`` also raises
+    a Python error the call left set, which pythonfmu never does (it clears what it reports).
+    Not for other FMUs: a C FMU's doStep may take long, and other Python threads should run."""
+    dll = slave.dll
+    library = (ctypes.PyDLL if keep_gil else ctypes.CDLL)(dll._name, handle=dll._handle)
+    functions = {}
+    for name in names:
+        function = getattr(library, name)
+        function.argtypes, function.restype = None, ctypes.c_int
+        functions[name] = function
+    return functions
 
 
 def fmi_version(path: Path | str) -> str:
