@@ -130,6 +130,7 @@ def cuboid_radius(ob: Obstacle, dx: float, dy: float) -> float:
     gamma_r = min((D1/2)/|cos(beta)|, (D2/2)/|sin(beta)|), beta the bearing of H in the
     rectangle frame; from min(D1, D2)/2 (on an axis) to sqrt(D1^2 + D2^2)/2 (at a corner).
     At T itself (no bearing) it returns the smallest value, min(D1, D2)/2."""
+    u: float; w: float; half1: float; half2: float; radius: float     # C doubles when compiled (design.md 11)
     u, w = cuboid_local(ob, dx, dy)
     d = math.hypot(u, w)
     half1, half2 = 0.5 * ob.width, 0.5 * ob.length
@@ -195,6 +196,7 @@ def signed_clearance(ob: Obstacle, x: float, y: float, h: float) -> float:
     the nearest point is on the side and the distance is r sin(alpha) + (h - z0) cos(alpha)
     (= sin(alpha) (r - gamma_l(h)) below the apex), else it is the apex, at
     hypot(r, h - z0). Directly above the apex the clearance is the height above it."""
+    dx: float; dy: float; dz: float; u: float; w: float                # C doubles when compiled (design.md 11)
     dx, dy = x - ob.x, y - ob.y
     dz = h - ob.height
     if ob.shape == SHAPE_CONE:

@@ -200,6 +200,8 @@ def rate_function(p: PlantParams, u: Sequence[float]):
     def rates(n: float, e: float, d: float, vn: float, ve: float, vd: float, phi: float, theta: float, psi: float,
               pr: float, qr: float, rr: float, a: float, b: float, payload: float):
         m: float; Ixx: float; Iyy: float; Izz: float; hm: float; ht: float; vi: float
+        Z_ht: float; Y_vf: float; N: float; L: float; M: float; fy: float; fz: float   # (not inferred:
+        an: float; ae: float; ad: float; Lr: float; Mr: float; Nr: float              # conditional values)
         if payload == mass_memo[0]:             # the payload repeats across RK stages (k2, k3) and
             m, Ixx, Iyy, Izz, hm, ht = mass_memo[1]       # through every stage when not spraying
         else:
