@@ -127,7 +127,10 @@ def bench_kernels(fmu_dir: Path, stop: float, n_steps: int, repeat: int, log=pri
     repo = Path(repo or Path(__file__).resolve().parent.parent)
     variants: list[tuple[str, Path, str | None, Path]] = [(v, repo, v, Path(fmu_dir)) for v in VARIANTS]
     if baseline_tree is not None:
-        variants.append(("today", Path(baseline_tree), None, Path(baseline_fmus or Path(baseline_tree) / "build" / "fmus")))
+        base_fmus = Path(baseline_fmus or Path(baseline_tree) / "build" / "fmus")
+        variants.append(("today", Path(baseline_tree), None, base_fmus))
+        # the fallback against the fallback: "the interpreted kernels not slower" once today has compiled ones
+        variants.append(("today interpreted", Path(baseline_tree), "interpreted", base_fmus))
     times: dict[str, dict[str, dict[str, list[float]]]] = {
         v[0]: {k: {"wall_s": [], "cpu_s": []} for k in ("a", "b")} for v in variants}
     info: dict[str, dict] = {}
@@ -181,6 +184,9 @@ def bench_kernels(fmu_dir: Path, stop: float, n_steps: int, repeat: int, log=pri
         ratios["fmu_today_x_real_time_cpu"] = t["b"]["x_real_time_cpu"]
         ratios["interpreted_over_today_fmu_cpu"] = i["b"]["cpu_median_s"] / t["b"]["cpu_median_s"]
         ratios["compiled_over_today_fmu_cpu"] = c["b"]["cpu_median_s"] / t["b"]["cpu_median_s"]
+    if "today interpreted" in summary:
+        ratios["interpreted_over_today_interpreted_fmu_cpu"] = (
+            i["b"]["cpu_median_s"] / summary["today interpreted"]["b"]["cpu_median_s"])
     return {"variants": summary, "info": info, "difference_compiled_interpreted": difference,
             "layers_compiled_blocks": layers, "ratios": ratios, "repeat": repeat, "simulated_s": stop,
             "n_steps": n_steps}
@@ -251,6 +257,9 @@ def kernel_targets(section: dict, batch: dict) -> list[dict]:
             ("(b) / (a) with compiled kernels at most 1.3 (CPU time)", r["fmu_over_blocks_compiled_cpu"], 1.3, "max")]
     if "interpreted_over_today_fmu_cpu" in r:
         rows.append(("(b) interpreted / today's (b) at most 1 (CPU time)", r["interpreted_over_today_fmu_cpu"], 1.0, "max"))
+    if "interpreted_over_today_interpreted_fmu_cpu" in r:
+        rows.append(("(b) interpreted / today's interpreted (b) at most 1 (CPU time)",
+                     r["interpreted_over_today_interpreted_fmu_cpu"], 1.0, "max"))
     for kind in ("process_pool", "dask"):
         entry = batch.get(kind, {})
         if entry.get("status") == "ok":

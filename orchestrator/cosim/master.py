@@ -140,11 +140,12 @@ def run(system: System, runtimes: Mapping[str, object], interfaces: Mapping[str,
 def _old_objects_frozen():
     """The objects that exist before the loop (the interpreter's, the FMUs' and their
     parameters: hundreds of thousands) are left out of the cyclic collector's scans while it
-    runs (``gc.freeze``); what the steps allocate is collected as before. Each step allocates
-    short-lived tuples and lists, so the collector runs every few steps, and its periodic full
-    collections would walk every old object again (callgrind: 65 000 instructions per step
-    of a paper flight through the FMUs, 8 % of it). Undone on the way out, unless someone
-    had frozen objects before (then their freeze is theirs to undo, and nothing changes)."""
+    runs (``gc.freeze``); what the steps allocate is collected as before. The steps allocate
+    short-lived tuples and lists, so the collector runs every few hundred steps, and a full
+    collection walks every old object again: on a paper flight through the FMUs the collector
+    took 0.053 s CPU of 2.9 s without the freeze (one full collection) and 0.013 s with it
+    (callgrind put one full collection at about 32 million instructions). Undone on the way
+    out, unless someone had frozen objects before (their freeze is theirs to undo)."""
     if gc.get_freeze_count():
         yield
         return
