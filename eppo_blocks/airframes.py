@@ -7,13 +7,12 @@ Every problem is a :class:`~eppo_blocks.paramfile.ParameterError` naming the fil
 """
 from __future__ import annotations
 
-import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 
 from models import MODELS_DIR, model_path
 
-from eppo_blocks.paramfile import ParameterError
+from eppo_blocks.paramfile import ParameterError, read_toml
 
 REGISTRY = "airframes"
 FILE_KEYS = ("airframe", "aero", "limits", "controller_gains")
@@ -44,13 +43,7 @@ class AirframeSet:
 def _registry(path: Path | None = None) -> tuple[dict, str]:
     path = model_path(REGISTRY) if path is None else Path(path)
     origin = str(path)
-    try:
-        with path.open("rb") as handle:
-            doc = tomllib.load(handle)
-    except FileNotFoundError:
-        raise ParameterError(origin, None, "airframe registry not found") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ParameterError(origin, None, f"not valid TOML: {exc}") from None
+    doc = read_toml(path, "airframe registry")
     if not isinstance(doc.get("sets"), dict) or not doc["sets"]:
         raise ParameterError(origin, "sets", "missing: one [sets.<name>] table per airframe")
     return doc, origin

@@ -68,7 +68,6 @@ from __future__ import annotations
 import dataclasses
 import functools
 import math
-import tomllib
 import warnings
 from dataclasses import dataclass
 from pathlib import Path
@@ -85,7 +84,7 @@ from eppo_blocks.commander.params import (DEFAULT_SCENARIO_METHOD, FIELD_NAMES, 
                                           load_field_constants, to_flat, validate_commander)
 from eppo_blocks.commander.spray_logic import SprayLogicParams
 from eppo_blocks.commander.safety_params import SAFETY_NAMES, SafetyConstants, load_safety_constants
-from eppo_blocks.paramfile import ParameterError, param
+from eppo_blocks.paramfile import ParameterError, param, read_toml
 from eppo_blocks.wind.spec import WindSpec, wind_spec_from_table
 
 #: Scenario method names (the CLI's --apf choices) and their field codes: "shipped", "improved", "traditional".
@@ -177,18 +176,7 @@ def load_scenario(path: str | Path) -> Scenario:
     """Load and validate a scenario file; a bare name (no '/') is looked up in models/."""
     path = Path(path) if isinstance(path, Path) or "/" in str(path) else model_path(str(path))
     origin = str(path)
-    try:
-        with path.open("rb") as handle:
-            doc = tomllib.load(handle)
-    except FileNotFoundError:
-        raise ParameterError(origin, None, "scenario file not found") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ParameterError(origin, None, f"not valid TOML: {exc}") from None
-    except UnicodeDecodeError as exc:
-        raise ParameterError(origin, None, f"not UTF-8 text (byte {exc.object[exc.start]:#04x} at offset "
-                                             f"{exc.start}): a TOML file must be UTF-8") from None
-    except OSError as exc:                     # a directory, no permission, ...
-        raise ParameterError(origin, None, f"cannot be read: {exc.strerror or exc}") from None
+    doc = read_toml(path, "scenario file")
     return scenario_from_mapping(doc, origin)
 
 

@@ -46,7 +46,7 @@ FMU_SCRIPTS = {
 }
 # Packages every FMU carries in its resources (the blocks it calls, the data they read).
 RESOURCE_PACKAGES = ("eppo_blocks", "models")
-FMU_SUPPORT_FILES = ("__init__.py", "support.py", "fmi2_guard.c")
+FMU_SUPPORT_FILES = ("__init__.py", "support.py", "fmi2_guard.c", "guard_common.h")
 GUARD_SOURCE = REPO / "fmus" / "fmi2_guard.c"
 GUID_NAMESPACE = uuid.UUID("6f1d8a52-9c53-4c38-8d1e-0b7a0f4a5e21")
 ZIP_DATE = (1980, 1, 1, 0, 0, 0)
@@ -196,8 +196,7 @@ def stale_reason(fmu: Path, name: str) -> str | None:
 def normalise_fmu(raw: Path, target: Path, table, guard: bytes | None = None) -> None:
     """Rewrite ``raw`` into ``target``: patched modelDescription.xml, deterministic archive and,
     with ``guard``, that library as the Linux binary in front of pythonfmu's (module docstring)."""
-    with zipfile.ZipFile(raw) as zin:
-        entries = {info.filename: zin.read(info) for info in zin.infolist() if not info.is_dir()}
+    entries = read_archive(raw)
     entries["modelDescription.xml"] = patch_model_description(entries["modelDescription.xml"], table)
     if guard is not None:
         identifier = ET.fromstring(entries["modelDescription.xml"]).find("CoSimulation").get("modelIdentifier")
@@ -206,6 +205,18 @@ def normalise_fmu(raw: Path, target: Path, table, guard: bytes | None = None) ->
             raise BuildError(f"pythonfmu wrote no {binary}")
         entries[f"binaries/linux64/{identifier}.pythonfmu.so"] = entries.pop(binary)
         entries[binary] = guard
+    write_archive(entries, target)
+
+
+def read_archive(path: Path) -> dict[str, bytes]:
+    """Every file of the zip archive ``path``, as ``{name: content}``."""
+    with zipfile.ZipFile(path) as zin:
+        return {info.filename: zin.read(info) for info in zin.infolist() if not info.is_dir()}
+
+
+def write_archive(entries: dict[str, bytes], target: Path) -> None:
+    """Write ``entries`` as a deterministic zip archive (sorted names, fixed date and modes) to
+    ``target``, through a ``.part`` file so that a failed build never leaves half an FMU."""
     tmp = target.with_suffix(".fmu.part")
     with zipfile.ZipFile(tmp, "w", compression=zipfile.ZIP_DEFLATED) as zout:
         for name in sorted(entries):

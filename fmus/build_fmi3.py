@@ -158,8 +158,7 @@ def compile_guard3(target: Path) -> Path:
 
 def normalise_fmu3(raw: Path, target: Path, table, guard: bytes) -> None:
     """Rewrite pythonfmu3's ``raw`` archive into ``target`` (module docstring, steps 3 and 4)."""
-    with zipfile.ZipFile(raw) as zin:
-        entries = {info.filename: zin.read(info) for info in zin.infolist() if not info.is_dir()}
+    entries = build.read_archive(raw)
     entries["modelDescription.xml"] = patch_model_description3(entries["modelDescription.xml"], table)
     identifier = ET.fromstring(entries["modelDescription.xml"]).find("CoSimulation").get("modelIdentifier")
     binary = f"binaries/{PLATFORM}/{identifier}.so"
@@ -167,14 +166,7 @@ def normalise_fmu3(raw: Path, target: Path, table, guard: bytes) -> None:
         raise build.BuildError(f"pythonfmu3 wrote no {binary}")
     entries[f"binaries/{PLATFORM}/{identifier}.pythonfmu3.so"] = entries.pop(binary)
     entries[binary] = guard
-    tmp = target.with_suffix(".fmu.part")
-    with zipfile.ZipFile(tmp, "w", compression=zipfile.ZIP_DEFLATED) as zout:
-        for name in sorted(entries):
-            info = zipfile.ZipInfo(name, date_time=build.ZIP_DATE)
-            info.external_attr = 0o644 << 16
-            info.compress_type = zipfile.ZIP_DEFLATED
-            zout.writestr(info, entries[name])
-    tmp.replace(target)
+    build.write_archive(entries, target)
 
 
 def patch_model_description3(xml: bytes, table) -> bytes:

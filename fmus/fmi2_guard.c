@@ -33,6 +33,7 @@
 #include <string.h>
 
 #include "fmi2Functions.h"
+#include "guard_common.h"
 
 #define INNER_SUFFIX ".pythonfmu.so"
 
@@ -78,8 +79,7 @@ typedef struct {
     fmi2Status worst;                /* worst status logged during the current call */
     int fatal;                       /* pythonfmu returned fmi2Fatal: never call it again */
     int debug;                       /* the host's debug-logging switch */
-    size_t n_categories;
-    char **categories;
+    GuardCategories categories;      /* the host's debug-logging categories */
 } Guard;
 
 static Inner inner;
@@ -91,35 +91,12 @@ static void release_python_state_at_exit(void) {
 static char load_error[1024];
 static pthread_once_t load_once = PTHREAD_ONCE_INIT;
 
-static void *symbol(void *lib, const char *name, int *missing) {
-    void *f = dlsym(lib, name);
-    if (!f) *missing = 1;
-    return f;
-}
-
-static void locate_self(void) { }
-
 static void load_inner(void) {
-    Dl_info info;
-    if (!dladdr((void *)&locate_self, &info) || !info.dli_fname) {
-        snprintf(load_error, sizeof load_error, "fmi2_guard: cannot locate its own library");
-        return;
-    }
     char path[4096];
-    size_t n = strlen(info.dli_fname);
-    if (n < 3 || strcmp(info.dli_fname + n - 3, ".so") != 0 || n - 3 + sizeof INNER_SUFFIX > sizeof path) {
-        snprintf(load_error, sizeof load_error, "fmi2_guard: unexpected library name %s", info.dli_fname);
-        return;
-    }
-    memcpy(path, info.dli_fname, n - 3);
-    strcpy(path + n - 3, INNER_SUFFIX);
-    void *lib = dlopen(path, RTLD_NOW | RTLD_LOCAL);
-    if (!lib) {
-        snprintf(load_error, sizeof load_error, "fmi2_guard: cannot load %s: %s", path, dlerror());
-        return;
-    }
+    void *lib = guard_open_inner("fmi2_guard", INNER_SUFFIX, path, sizeof path, load_error, sizeof load_error);
+    if (!lib) return;
     int missing = 0;
-#define LOAD(f) inner.f = (fmi2##f##TYPE *)symbol(lib, "fmi2" #f, &missing)
+#define LOAD(f) inner.f = (fmi2##f##TYPE *)guard_symbol(lib, "fmi2" #f, &missing)
     LOAD(Instantiate); LOAD(FreeInstance); LOAD(SetupExperiment); LOAD(EnterInitializationMode);
     LOAD(ExitInitializationMode); LOAD(Terminate); LOAD(Reset); LOAD(GetReal); LOAD(GetInteger);
     LOAD(GetBoolean); LOAD(GetString); LOAD(SetReal); LOAD(SetInteger); LOAD(SetBoolean); LOAD(SetString);
@@ -135,13 +112,6 @@ static void load_inner(void) {
     }
     inner_finalize = (void (*)(void))dlsym(lib, "finalizePythonInterpreter");   /* rule 4 */
     if (inner_finalize) atexit(release_python_state_at_exit);
-}
-
-static int category_enabled(const Guard *g, fmi2String category) {
-    if (g->n_categories == 0) return 1;
-    for (size_t i = 0; i < g->n_categories; i++)
-        if (category && strcmp(g->categories[i], category) == 0) return 1;
-    return 0;
 }
 
 /* The message is the logger's printf format: a text without '%' is its own format (readable
@@ -160,7 +130,7 @@ static void guard_logger(fmi2ComponentEnvironment env, fmi2String name, fmi2Stat
     Guard *g = (Guard *)env;
     (void)name;
     if (status >= fmi2Warning && status <= fmi2Error && status > g->worst) g->worst = status;
-    if (status >= fmi2Warning || (g->debug && category_enabled(g, category)))
+    if (status >= fmi2Warning || (g->debug && guard_category_enabled(&g->categories, category)))
         emit(g, status, category, message ? message : "");
 }
 
@@ -222,8 +192,7 @@ void fmi2FreeInstance(fmi2Component c) {
     Guard *g = (Guard *)c;
     if (!g) return;
     if (!g->fatal) inner.FreeInstance(g->c);          /* rule 3: a fatal instance is leaked */
-    for (size_t i = 0; i < g->n_categories; i++) free(g->categories[i]);
-    free(g->categories);
+    guard_free_categories(&g->categories);
     free(g->name);
     free(g);
 }
@@ -232,17 +201,8 @@ fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean loggingOn, size_t nC
                                const fmi2String categories[]) {
     Guard *g = (Guard *)c;
     if (!g) return fmi2Error;
-    for (size_t i = 0; i < g->n_categories; i++) free(g->categories[i]);
-    free(g->categories);
-    g->categories = NULL;
-    g->n_categories = 0;
     g->debug = loggingOn ? 1 : 0;
-    if (nCategories > 0 && categories) {
-        g->categories = calloc(nCategories, sizeof *g->categories);
-        if (!g->categories) return fmi2Error;
-        for (size_t i = 0; i < nCategories; i++)
-            if (categories[i]) g->categories[g->n_categories++] = strdup(categories[i]);
-    }
+    if (!guard_set_categories(&g->categories, nCategories, categories)) return fmi2Error;
     return fmi2OK;
 }
 

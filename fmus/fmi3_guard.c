@@ -41,6 +41,7 @@
 #include <string.h>
 
 #include "fmi3Functions.h"
+#include "guard_common.h"
 
 #define INNER_SUFFIX ".pythonfmu3.so"
 
@@ -83,8 +84,7 @@ typedef struct {
     fmi3Status worst;                     /* worst status logged during the current call */
     int fatal;                            /* pythonfmu3 returned fmi3Fatal: never call it again */
     int debug;                            /* the host's debug-logging switch */
-    size_t n_categories;
-    char **categories;
+    GuardCategories categories;      /* the host's debug-logging categories */
     char *name;
 } Guard;
 
@@ -107,35 +107,12 @@ static void release_python_state_at_exit(void) {
     if (inner_finalize) inner_finalize();
 }
 
-static void *symbol(void *lib, const char *name, int *missing) {
-    void *f = dlsym(lib, name);
-    if (!f) *missing = 1;
-    return f;
-}
-
-static void locate_self(void) { }
-
 static void load_inner(void) {
-    Dl_info info;
-    if (!dladdr((void *)&locate_self, &info) || !info.dli_fname) {
-        snprintf(load_error, sizeof load_error, "fmi3_guard: cannot locate its own library");
-        return;
-    }
     char path[4096];
-    size_t n = strlen(info.dli_fname);
-    if (n < 3 || strcmp(info.dli_fname + n - 3, ".so") != 0 || n - 3 + sizeof INNER_SUFFIX > sizeof path) {
-        snprintf(load_error, sizeof load_error, "fmi3_guard: unexpected library name %s", info.dli_fname);
-        return;
-    }
-    memcpy(path, info.dli_fname, n - 3);
-    strcpy(path + n - 3, INNER_SUFFIX);
-    void *lib = dlopen(path, RTLD_NOW | RTLD_LOCAL);
-    if (!lib) {
-        snprintf(load_error, sizeof load_error, "fmi3_guard: cannot load %s: %s", path, dlerror());
-        return;
-    }
+    void *lib = guard_open_inner("fmi3_guard", INNER_SUFFIX, path, sizeof path, load_error, sizeof load_error);
+    if (!lib) return;
     int missing = 0;
-#define LOAD(f) inner.f = (fmi3##f##TYPE *)symbol(lib, "fmi3" #f, &missing)
+#define LOAD(f) inner.f = (fmi3##f##TYPE *)guard_symbol(lib, "fmi3" #f, &missing)
     LOAD(InstantiateCoSimulation); LOAD(FreeInstance); LOAD(EnterInitializationMode);
     LOAD(ExitInitializationMode); LOAD(EnterEventMode); LOAD(EnterStepMode); LOAD(EnterConfigurationMode);
     LOAD(ExitConfigurationMode); LOAD(Terminate); LOAD(Reset);
@@ -153,13 +130,6 @@ static void load_inner(void) {
     if (inner_finalize) atexit(release_python_state_at_exit);
 }
 
-static int category_enabled(const Guard *g, fmi3String category) {
-    if (g->n_categories == 0) return 1;
-    for (size_t i = 0; i < g->n_categories; i++)
-        if (category && strcmp(g->categories[i], category) == 0) return 1;
-    return 0;
-}
-
 static void emit(const Guard *g, fmi3Status status, fmi3String category, const char *message) {
     if (g->host_log) g->host_log(g->host_env, status, category ? category : "", message ? message : "");
 }
@@ -167,7 +137,7 @@ static void emit(const Guard *g, fmi3Status status, fmi3String category, const c
 static void guard_logger(fmi3InstanceEnvironment env, fmi3Status status, fmi3String category, fmi3String message) {
     Guard *g = (Guard *)env;
     if (status >= fmi3Warning && status <= fmi3Error && status > g->worst) g->worst = status;
-    if (status >= fmi3Warning || (g->debug && category_enabled(g, category))) emit(g, status, category, message);
+    if (status >= fmi3Warning || (g->debug && guard_category_enabled(&g->categories, category))) emit(g, status, category, message);
 }
 
 static fmi3Status finish(Guard *g, fmi3Status status) {
@@ -266,8 +236,7 @@ void fmi3FreeInstance(fmi3Instance instance) {
     Guard *g = (Guard *)instance;
     if (!g) return;
     if (!g->fatal) inner.FreeInstance(g->c);          /* rule 3: a fatal instance is leaked */
-    for (size_t i = 0; i < g->n_categories; i++) free(g->categories[i]);
-    free(g->categories);
+    guard_free_categories(&g->categories);
     free(g->name);
     free(g);
 }
@@ -276,17 +245,8 @@ fmi3Status fmi3SetDebugLogging(fmi3Instance instance, fmi3Boolean loggingOn, siz
                                const fmi3String categories[]) {
     Guard *g = (Guard *)instance;
     if (!g) return fmi3Error;
-    for (size_t i = 0; i < g->n_categories; i++) free(g->categories[i]);
-    free(g->categories);
-    g->categories = NULL;
-    g->n_categories = 0;
     g->debug = loggingOn ? 1 : 0;
-    if (nCategories > 0 && categories) {
-        g->categories = calloc(nCategories, sizeof *g->categories);
-        if (!g->categories) return fmi3Error;
-        for (size_t i = 0; i < nCategories; i++)
-            if (categories[i]) g->categories[g->n_categories++] = strdup(categories[i]);
-    }
+    if (!guard_set_categories(&g->categories, nCategories, categories)) return fmi3Error;
     return fmi3OK;
 }
 

@@ -249,7 +249,7 @@ def test_pool_workers_die_with_a_killed_batch(tmp_path):
         time.sleep(1.0)
         os.kill(proc.pid, signal.SIGKILL)
         proc.wait(timeout=30)
-        deadline = time.monotonic() + 10
+        deadline = time.monotonic() + 60      # a worker still importing notices only once its initializer runs
         while time.monotonic() < deadline and any(_alive(p) for p in workers):
             time.sleep(0.1)
         assert not any(_alive(p) for p in workers), f"workers {workers} outlived their parent"

@@ -9,8 +9,6 @@ Every host runs in a subprocess, so that a crash is a failing test, not a dead p
 """
 from __future__ import annotations
 
-import json
-import math
 import os
 import shutil
 import subprocess
@@ -19,7 +17,7 @@ import textwrap
 
 import pytest
 
-FMI_OK, FMI_WARNING, FMI_DISCARD, FMI_ERROR, FMI_FATAL = range(5)
+from fmi_host import BAD_PARAMETERS, FMI_ERROR, FMI_OK, FMI_WARNING, errors, run_host
 
 # `s` (the FMU3Slave), `vr` (name -> value reference), `call` (status of a call, never raising),
 # `log` (what the host's logger received: [status, category, message]), `out` (the results).
@@ -57,26 +55,8 @@ print("RESULT " + json.dumps(results))
 
 
 def host(fmu, scenario: str, cycles: int = 1) -> list[dict]:
-    """Run ``scenario`` in a fresh process on ``fmu``; the process must exit cleanly."""
-    code = HOST % textwrap.indent(textwrap.dedent(scenario), "    ")
-    done = subprocess.run([sys.executable, "-c", code, str(fmu), str(cycles)], capture_output=True, text=True,
-                          timeout=300)
-    assert done.returncode == 0, f"host process died (rc {done.returncode}):\n{done.stderr[-3000:]}"
-    line = [ln for ln in done.stdout.splitlines() if ln.startswith("RESULT ")][-1]
-    return json.loads(line[len("RESULT "):])
-
-
-def errors(out: dict) -> list[str]:
-    return [message for status, category, message in out["log"] if status == FMI_ERROR]
-
-
-BAD_PARAMETERS = [
-    ("HelicopterPlant", "mass_empty", -1.0, "below"),
-    ("BacksteppingController", "K1_phi", -2.0, "K1_phi"),
-    ("AvoidanceCommander", "cruise_speed", -3.0, "cruise_speed"),
-    ("WindSource", "turbulence_W20", -4.0, "turbulence_W20"),
-]
-
+    """Run ``scenario`` in a fresh process on ``fmu`` (tests/fmi_host.py); it must exit cleanly."""
+    return run_host(HOST, fmu, scenario, cycles)
 
 @pytest.mark.parametrize("fmu_name, parameter, value, words", BAD_PARAMETERS)
 def test_bad_parameter_is_fmi3_error_logged_with_logging_off_and_free_does_not_crash(
