@@ -38,6 +38,7 @@ from pathlib import Path
 from xml.dom import minidom
 
 from fmus import build
+from fmus.kernels import stage_kernels
 
 FMI3_SUBDIR = "fmi3"
 GUARD3_SOURCE = build.REPO / "fmus" / "fmi3_guard.c"
@@ -126,10 +127,12 @@ def build_fmu3(name: str, target_dir: Path, guard: bytes) -> Path:
             shutil.copy2(path, stage / rel)
         script = stage / script_name(name)
         script.write_text(script_text(name))
+        compiled = stage_kernels(stage)               # as the FMI 2.0 edition: resources/kernels, or None
         try:
             raw = Fmu3Builder.build_FMU(script, dest=Path(tmp) / "raw",
                                         project_files=[stage / d for d in
-                                                       build.RESOURCE_PACKAGES + ("fmus", "pythonfmu")],
+                                                       build.RESOURCE_PACKAGES + ("fmus", "pythonfmu")]
+                                        + ([compiled] if compiled else []),
                                         canGetAndSetFMUState=True, canSerializeFMUState=True)
         finally:
             build._forget_stage(stage)

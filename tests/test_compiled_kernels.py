@@ -166,6 +166,22 @@ def test_plant_fmu_carries_and_uses_its_compiled_kernels(built_fmus, tmp_path):
     assert any("eppo_blocks.plant.dynamics: interpreted" in line for line in got["log"]), got["log"][:5]
 
 
+def test_fmi3_plant_edition_carries_and_uses_its_compiled_kernels(built_fmus3, tmp_path):
+    """The FMI 3.0 edition carries the same kernels (a host without eppo_blocks uses them;
+    before, it ran the Python source, and ecos' FMI 3.0 flight differed in the last bit)."""
+    fmu = built_fmus3["HelicopterPlant"]
+    with zipfile.ZipFile(fmu) as archive:
+        names = set(archive.namelist())
+    suffix = extension_path(Path("."), "m").name[1:]
+    for name in KERNELS:
+        assert f"resources/kernels/{name.replace('.', '/')}{suffix}" in names, name
+    done = _python(PLANT_FMU.replace("sys.argv[1]", repr(str(fmu))), {"EPPO_KERNELS": "compiled"}, cwd=tmp_path)
+    assert done.returncode == 0, done.stderr[-3000:]
+    got = json.loads(done.stdout.strip().splitlines()[-1])
+    assert "/resources/kernels/eppo_blocks/plant/dynamics" in got["dynamics"] and got["dynamics"].endswith(suffix)
+    assert math.isfinite(got["h"]) and got["h"] != 5.0
+
+
 TWICE = r"""
 import json, sys
 import fmpy
