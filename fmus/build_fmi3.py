@@ -38,6 +38,7 @@ from pathlib import Path
 from xml.dom import minidom
 
 from fmus import build
+from fmus.kernels import stage_kernels
 
 FMI3_SUBDIR = "fmi3"
 GUARD3_SOURCE = build.REPO / "fmus" / "fmi3_guard.c"
@@ -126,10 +127,12 @@ def build_fmu3(name: str, target_dir: Path, guard: bytes) -> Path:
             shutil.copy2(path, stage / rel)
         script = stage / script_name(name)
         script.write_text(script_text(name))
+        compiled = stage_kernels(stage)               # as the FMI 2.0 edition: resources/kernels, or None
         try:
             raw = Fmu3Builder.build_FMU(script, dest=Path(tmp) / "raw",
                                         project_files=[stage / d for d in
-                                                       build.RESOURCE_PACKAGES + ("fmus", "pythonfmu")],
+                                                       build.RESOURCE_PACKAGES + ("fmus", "pythonfmu")]
+                                        + ([compiled] if compiled else []),
                                         canGetAndSetFMUState=True, canSerializeFMUState=True)
         finally:
             build._forget_stage(stage)
@@ -158,8 +161,7 @@ def compile_guard3(target: Path) -> Path:
 
 def normalise_fmu3(raw: Path, target: Path, table, guard: bytes) -> None:
     """Rewrite pythonfmu3's ``raw`` archive into ``target`` (module docstring, steps 3 and 4)."""
-    with zipfile.ZipFile(raw) as zin:
-        entries = {info.filename: zin.read(info) for info in zin.infolist() if not info.is_dir()}
+    entries = build.read_archive(raw)
     entries["modelDescription.xml"] = patch_model_description3(entries["modelDescription.xml"], table)
     identifier = ET.fromstring(entries["modelDescription.xml"]).find("CoSimulation").get("modelIdentifier")
     binary = f"binaries/{PLATFORM}/{identifier}.so"
@@ -167,14 +169,7 @@ def normalise_fmu3(raw: Path, target: Path, table, guard: bytes) -> None:
         raise build.BuildError(f"pythonfmu3 wrote no {binary}")
     entries[f"binaries/{PLATFORM}/{identifier}.pythonfmu3.so"] = entries.pop(binary)
     entries[binary] = guard
-    tmp = target.with_suffix(".fmu.part")
-    with zipfile.ZipFile(tmp, "w", compression=zipfile.ZIP_DEFLATED) as zout:
-        for name in sorted(entries):
-            info = zipfile.ZipInfo(name, date_time=build.ZIP_DATE)
-            info.external_attr = 0o644 << 16
-            info.compress_type = zipfile.ZIP_DEFLATED
-            zout.writestr(info, entries[name])
-    tmp.replace(target)
+    build.write_archive(entries, target)
 
 
 def patch_model_description3(xml: bytes, table) -> bytes:
