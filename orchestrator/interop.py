@@ -176,6 +176,17 @@ open(sys.argv[2], "wb").write(pickle.dumps(answer))
 """
 
 
+def _kernels_of_this_process() -> dict[str, str]:
+    """``EPPO_KERNELS`` for a child engine process: the kernels this process flies ours with
+    (design.md section 11), so that the two flights differ by the engine only. A session that
+    imported the kernels before ``eppo build`` compiled them runs the Python source, and a fresh
+    interpreter would load the FMUs' compiled ones: the last bits of ``hypot`` differ. Empty
+    when none or a mix is loaded (the child then decides as any host does)."""
+    from eppo_blocks import compiled
+    loaded = {state for state in compiled.status().values() if state != "not imported"}
+    return {compiled.MODE_VARIABLE: loaded.pop()} if len(loaded) == 1 else {}
+
+
 def _in_child_process(name: str, *args):
     """``name(*args)`` of this module in a fresh interpreter; its exception is raised here."""
     import pickle
@@ -184,7 +195,7 @@ def _in_child_process(name: str, *args):
         request, answer = Path(work, "request.pkl"), Path(work, "answer.pkl")
         request.write_bytes(pickle.dumps((name, args)))
         done = subprocess.run([sys.executable, "-c", _CHILD, str(request), str(answer)],
-                              capture_output=True, text=True)
+                              capture_output=True, text=True, env={**os.environ, **_kernels_of_this_process()})
         sys.stdout.write(done.stdout)
         sys.stderr.write(done.stderr)
         if not answer.is_file():

@@ -257,3 +257,17 @@ def test_ecos_cli_needs_ten_steps(chain):
     engine("ecos_cli")
     with pytest.raises(ValueError, match="needs at least 10"):
         interop.run_ecos_cli(chain[0], H, 5 * H, ["Source.y"])
+
+
+@pytest.mark.parametrize("loaded, expected", [
+    ({"a": "interpreted", "b": "interpreted", "c": "not imported"}, {"EPPO_KERNELS": "interpreted"}),
+    ({"a": "compiled", "b": "compiled"}, {"EPPO_KERNELS": "compiled"}),
+    ({"a": "compiled", "b": "interpreted"}, {}),
+    ({"a": "not imported"}, {}),
+])
+def test_a_child_engine_flies_the_kernels_this_process_flies(monkeypatch, loaded, expected):
+    """A session that imported the kernels before they were compiled runs the Python source; the
+    child engine (ecospy) must then run it too, or the comparison shows kernel bits, not engines."""
+    from eppo_blocks import compiled
+    monkeypatch.setattr(compiled, "status", lambda: dict(loaded))
+    assert interop._kernels_of_this_process() == expected
