@@ -125,16 +125,7 @@ CLASSES["dense field of 16, 3 m/s"] = (((0, 0), (160, 0)), dense_field(1, 16), 3
 CLASSES["dense field of 32, 5 m/s, 5 m/s wind"] = (((0, 0), (160, 0)), dense_field(2, 32), 5.0, (-3.0, 4.0))
 
 
-# Measured with the goal capture of design.md section 3c (its Known limits): the capture reaches these goals and
-# holds them within 1 m, but after arriving outside the goal radius abeam of the goal it waits to come to rest
-# before it turns to it, and the time budget is exceeded by these margins.
-KNOWN_SLOW = {"V group, 8 m/s tailwind": "54.5 s against 42.1 s",
-              "dense field of 32, 5 m/s, 5 m/s wind": "62.7 s against 62.1 s"}
-
-
-@pytest.mark.parametrize("name", [pytest.param(n, marks=pytest.mark.xfail(
-    reason=f"KNOWN FAILURE (docs/design.md section 3c Known limits): time to goal {KNOWN_SLOW[n]}", strict=True))
-    if n in KNOWN_SLOW else n for n in CLASSES])
+@pytest.mark.parametrize("name", list(CLASSES))
 def test_shipped_commander_on_each_failure_class(name):
     route, obstacles, speed, wind = CLASSES[name]
     s = scenario(route, obstacles, speed)

@@ -81,14 +81,8 @@ def test_observer_recovers_a_constant_disturbance_of_the_lag_model(wall_scenario
 
 
 HEADWIND, CROSSWIND, TAILWIND = (-8.0, 0.0), (0.0, 8.0), (8.0, 0.0)
-KNOWN = ("KNOWN FAILURE (measured, docs/design.md section 3c Known limits): braking in an 8 m/s {} the heading "
-         "and the lateral velocity swing and the helicopter drifts past the goal: {}")
 CASES = [pytest.param(speed, wind, id=f"{name}-{speed:g}") for name, wind in
          (("headwind", HEADWIND), ("crosswind", CROSSWIND), ("tailwind", TAILWIND)) for speed in (1.0, 3.0, 5.0, 7.0)]
-XFAIL = {("headwind", 3.0): "over 1 m", ("headwind", 5.0): "1.7 m", ("headwind", 7.0): "over 1 m"}
-CASES = [pytest.param(*c.values, id=c.id, marks=pytest.mark.xfail(
-             reason=KNOWN.format(c.id.split("-")[0], XFAIL[(c.id.split("-")[0], c.values[0])]), strict=True))
-         if (c.id.split("-")[0], c.values[0]) in XFAIL else c for c in CASES]
 
 
 @pytest.mark.parametrize("speed, wind", CASES)

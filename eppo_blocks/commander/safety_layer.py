@@ -27,7 +27,7 @@ parameters in models/safety.toml (:class:`~eppo_blocks.commander.safety_params.S
    route corners
    (v^2 <= v_c^2 + 2 decel d, v_c = sqrt(lateral_accel (corner_overshoot + plan_time cruise) / (1 - cos theta)))
    and
-   before the goal (v <= min(sqrt(2 decel d), d / approach_time), d the remaining route length),
+   before the goal (v <= min(sqrt(2 goal_decel d), d / approach_time), d the remaining route length),
    both distances taken after the lag (d - ramp_lag |v|). After the goal: heading held, a drift
    beyond goal_radius flown back at most min_speed.
 """
@@ -223,11 +223,11 @@ class SafetyLayer:
         return bearing if abs(off) <= 0.5 * math.pi else wrap_angle(bearing + math.pi)
 
     def _capture_speed(self, goal_distance: float, speed: float) -> float:
-        """[S5] magnitude of the capture velocity towards the goal: min(cruise, sqrt(2 decel (d - ramp_lag |v|)),
+        """[S5] magnitude of the capture velocity towards the goal: min(cruise, sqrt(2 goal_decel (d - ramp_lag |v|)),
         d / approach_time), d the distance to the goal: a proportional position hold (gain
         1 / approach_time) within the braking ramp, with no least speed (it is 0 at the goal)."""
         s = self.s
-        braking = math.sqrt(2.0 * s.decel * max(0.0, goal_distance - s.ramp_lag * speed))
+        braking = math.sqrt(2.0 * s.goal_decel * max(0.0, goal_distance - s.ramp_lag * speed))
         return min(self.block.params.cruise_speed, braking, goal_distance / s.approach_time)
 
     def _capture_speed_along_heading(self, ux, uy, psi, psi_cmd, constraints, dist) -> float:
@@ -285,7 +285,7 @@ class SafetyLayer:
         lag = s.ramp_lag * speed
         remaining = max(0.0, math.hypot(seg.bx - x, seg.by - y) + self.suffix[k + 1] - lag)
         corner = math.sqrt(self.corner_v2[k] + 2.0 * s.decel * max(0.0, seg.length - gd.along - lag))
-        v = min(self.block.params.cruise_speed, corner, math.sqrt(2.0 * s.decel * remaining),
+        v = min(self.block.params.cruise_speed, corner, math.sqrt(2.0 * s.goal_decel * remaining),
                 remaining / s.approach_time)
         return max(v, s.min_speed)
 

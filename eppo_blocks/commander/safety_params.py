@@ -50,8 +50,12 @@ class SafetyConstants:
                               min=0.0, min_open=True, max=10.0)
     lateral_accel: float = param("m/s2", "[S4][S5] lateral acceleration of a turn: the yaw command also "
                                  "turns at most lateral_accel / speed", min=0.0, min_open=True, max=20.0)
-    decel: float = param("m/s2", "[S5] deceleration of the speed ramp-downs (goal, route corners)",
+    decel: float = param("m/s2", "[S5] deceleration of the speed ramp-downs before route corners",
                          min=0.0, min_open=True, max=20.0)
+    goal_decel: float = param("m/s2", "[S5] deceleration of the speed ramp-down to the goal (a stop to hover: "
+                              "gentler than decel, so that the heading loop follows the controller's torque "
+                              "feed-forward, computed from the ground speed, while it changes; design.md section 3c)",
+                              min=0.0, min_open=True, max=20.0)
     approach_time: float = param("s", "[S5] last part of the goal approach: speed <= remaining distance / "
                                  "approach_time", min=0.0, min_open=True, max=100.0)
     ramp_lag: float = param("s", "[S5] the ramps brake for the distance left after the lag, d - ramp_lag * |v| "
