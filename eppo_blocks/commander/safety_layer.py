@@ -156,18 +156,22 @@ class SafetyLayer:
         capture_heading = capture and math.hypot(ux - ux_nom, uy - uy_nom) <= 1e-9
 
         psi_prev = state.psi_cmd if math.isfinite(state.psi_cmd) else psi
+        unstalling = False
         if reached:             # [S5] after the goal the heading is held (a turn in hover drifts in wind)
             target = psi_prev
         elif capture_heading:
             target = self._unstall(goal, gd, x, y, speed, psi_prev, capture_psi)
+            unstalling = target != capture_psi
         else:
             target = math.atan2(uy, ux) if speed_u > _HOLD_SPEED else psi_prev
         # [S4] rate limit; without a step length (evaluation at initialisation) the command holds.
         # The rate also scales with |u| / turn_speed: a near-zero filtered velocity (a force that
         # cancels the guidance, a barrier that stops the helicopter) hardly turns the nose; turning in
-        # hover is also what upsets the hover most in wind.
+        # hover is also what upsets the hover most in wind. The capture's line of sight scales alike (near
+        # the goal a turn in hover turns the velocity loop's body-frame wind compensation and the
+        # helicopter drifts off); only the unstall's turn to a goal abeam, at rest, has the full rate.
         rate = (min(s.yaw_rate_max, s.lateral_accel / max(speed, s.min_speed))
-                * min(1.0, max(speed_u, s.turn_speed if capture_heading else 0.0) / s.turn_speed) * (dt or 0.0))
+                * min(1.0, max(speed_u, s.turn_speed if unstalling else 0.0) / s.turn_speed) * (dt or 0.0))
         turn = max(-rate, min(rate, wrap_angle(target - psi_prev)))
         psi_cmd = wrap_angle(psi_prev + turn)
 
