@@ -142,14 +142,20 @@ print(json.dumps({"problems": problems, "h": float(result["h"][-1]), "dynamics":
 """
 
 
-def test_plant_fmu_carries_and_uses_its_compiled_kernels(built_fmus, tmp_path):
-    fmu = built_fmus["HelicopterPlant"]
+def _assert_carries_kernels(fmu) -> str:
+    """Every kernel's C build is in the FMU's resources/kernels/; returns the extension suffix."""
     with zipfile.ZipFile(fmu) as archive:
         names = set(archive.namelist())
     suffix = extension_path(Path("."), "m").name[1:]
     for name in KERNELS:
         assert f"resources/kernels/{name.replace('.', '/')}{suffix}" in names, name
     assert f"resources/kernels/{MANIFEST}" in names
+    return suffix
+
+
+def test_plant_fmu_carries_and_uses_its_compiled_kernels(built_fmus, tmp_path):
+    fmu = built_fmus["HelicopterPlant"]
+    suffix = _assert_carries_kernels(fmu)
     # a host that has not imported eppo_blocks: the FMU's own resources decide
     done = _python(PLANT_FMU.replace("sys.argv[1]", repr(str(fmu))), {"EPPO_KERNELS": "compiled"}, cwd=tmp_path)
     assert done.returncode == 0, done.stderr[-3000:]
@@ -170,11 +176,7 @@ def test_fmi3_plant_edition_carries_and_uses_its_compiled_kernels(built_fmus3, t
     """The FMI 3.0 edition carries the same kernels (a host without eppo_blocks uses them;
     before, it ran the Python source, and ecos' FMI 3.0 flight differed in the last bit)."""
     fmu = built_fmus3["HelicopterPlant"]
-    with zipfile.ZipFile(fmu) as archive:
-        names = set(archive.namelist())
-    suffix = extension_path(Path("."), "m").name[1:]
-    for name in KERNELS:
-        assert f"resources/kernels/{name.replace('.', '/')}{suffix}" in names, name
+    suffix = _assert_carries_kernels(fmu)
     done = _python(PLANT_FMU.replace("sys.argv[1]", repr(str(fmu))), {"EPPO_KERNELS": "compiled"}, cwd=tmp_path)
     assert done.returncode == 0, done.stderr[-3000:]
     got = json.loads(done.stdout.strip().splitlines()[-1])
