@@ -22,7 +22,7 @@ from eppo_blocks import paramfile
 from eppo_blocks.commander.obstacles import (MAX_COORDINATE, OBSTACLE_DESCRIPTIONS, OBSTACLE_FIELDS, OBSTACLE_UNITS, Obstacle, signed_clearance,
                         validate_obstacle)
 from eppo_blocks.paramfile import ParameterError, param
-from eppo_blocks.commander.spray_logic import SprayLogicParams, check_spray_ranges, validate_spray_logic
+from eppo_blocks.commander.spray_logic import SprayLogicParams, check_spray_ranges, spray_range_text, validate_spray_logic
 from eppo_blocks.commander.safety_params import (SAFETY_INTEGER, SAFETY_NAMES, SafetyConstants, flat_name, load_safety_constants,
                             safety_from_mapping)
 
@@ -347,24 +347,26 @@ def _spray_from_flat(values: Mapping[str, Any], n_wp: int, origin: str) -> Spray
     return SprayLogicParams(segment_spray=tuple(flags), **kw)
 
 
+# The real spray-logic parameters: (name, unit, what it does); ranges from spray_logic.SPRAY_RANGES.
+SPRAY_REAL_ROWS = (
+    ("line_tolerance", "m", "nozzle off while farther than this from the spray line"),
+    ("heading_tolerance", "rad", "nozzle opens once the ground track is within this of the segment's bearing"),
+    ("min_speed", "m/s", "flow proportional to speed is 0 below this ground speed"),
+    ("turn_speed", "m/s", "speed on turns and before corners over 30 deg"),
+    ("turn_decel", "m/s2", "deceleration of the ramp before a corner"),
+    ("lookahead_time", "s", "look-ahead = min(lookahead, max(lookahead_min, lookahead_time |v|)); 0: the "
+     "constant lookahead"),
+    ("lookahead_min", "m", "least speed-scheduled look-ahead"),
+    ("skip_clearance", "m", "next swath: the direct leg to the next swath is flown once it clears every "
+     "obstacle's footprint by this"),
+)
+
+
 def _spray_rows() -> list[tuple[str, str, str, str]]:
     rows = [("spray_logic", "Integer", "", "nozzle logic of a spraying mission (design.md section 9): 1 on "
              "(per-segment flags, off when displaced, resume rule, flow mode), 0 off (1 on the route); range 0 to 1"),
-            ("spray.line_tolerance", "Real", "m", "spray logic: nozzle off while farther than this from the spray "
-             "line; range [0.05, 20]"),
-            ("spray.heading_tolerance", "Real", "rad", "spray logic: nozzle opens once the ground track is within "
-             "this of the segment's bearing; range [0.01, pi/2]"),
-            ("spray.min_speed", "Real", "m/s", "spray logic: flow proportional to speed is 0 below this ground "
-             "speed; range [0, 15]"),
-            ("spray.turn_speed", "Real", "m/s", "spray logic: speed on turns and before corners over 30 deg; "
-             "range [0.2, 15]"),
-            ("spray.turn_decel", "Real", "m/s2", "spray logic: deceleration of the ramp before a corner; range "
-             "[0.1, 10]"),
-            ("spray.lookahead_time", "Real", "s", "spray logic: look-ahead = min(lookahead, max(lookahead_min, "
-             "lookahead_time |v|)); 0: the constant lookahead; range [0, 60]"),
-            ("spray.lookahead_min", "Real", "m", "spray logic: least speed-scheduled look-ahead; range [0.5, 1000]"),
-            ("spray.skip_clearance", "Real", "m", "spray logic, next swath: the direct leg to the next swath is "
-             "flown once it clears every obstacle's footprint by this; range [0, 100]"),
+            *((f"spray.{name}", "Real", unit, f"spray logic: {text}; {spray_range_text(name)}")
+              for name, unit, text in SPRAY_REAL_ROWS),
             ("spray.flow_mode", "Integer", "", "spray logic: 0 constant flow, 1 proportional to ground speed"),
             ("spray.resume", "Integer", "", "spray logic: resume after a displacement, 0 projection onto the "
              "line, 1 next swath (the route skips to the next swath's lead-in)")]

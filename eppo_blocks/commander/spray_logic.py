@@ -84,11 +84,21 @@ class SprayLogicParams:
     skip_clearance: float = 25.0
 
 
+# The real parameters' ranges (closed intervals), one table for the check and the FMU's descriptions.
+SPRAY_RANGES = {"line_tolerance": (0.05, 20.0), "heading_tolerance": (0.01, math.pi / 2),
+                "min_speed": (0.0, 15.0), "turn_speed": (0.2, 15.0), "turn_decel": (0.1, 10.0),
+                "lookahead_time": (0.0, 60.0), "lookahead_min": (0.5, 1e3), "skip_clearance": (0.0, 100.0)}
+
+
+def spray_range_text(name: str) -> str:
+    """``range [lo, hi]`` of a real spray-logic parameter, for its description."""
+    lo, hi = SPRAY_RANGES[name]
+    return f"range [{lo:g}, {'pi/2' if hi == math.pi / 2 else f'{hi:g}'}]"
+
+
 def check_spray_ranges(p: SprayLogicParams, origin: str, prefix: str = "spray.") -> None:
     """The real parameters' ranges; checked while the logic is off too, so that a bad value is refused."""
-    for name, lo, hi in (("line_tolerance", 0.05, 20.0), ("heading_tolerance", 0.01, math.pi / 2),
-                         ("min_speed", 0.0, 15.0), ("turn_speed", 0.2, 15.0), ("turn_decel", 0.1, 10.0),
-                         ("lookahead_time", 0.0, 60.0), ("lookahead_min", 0.5, 1e3), ("skip_clearance", 0.0, 100.0)):
+    for name, (lo, hi) in SPRAY_RANGES.items():
         value = getattr(p, name)
         if not (math.isfinite(value) and lo <= value <= hi):
             raise ParameterError(origin, prefix + name, f"{value!r} is outside [{lo}, {hi}]")
