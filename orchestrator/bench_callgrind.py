@@ -23,7 +23,7 @@ STOPS = (4.0, 14.0)
 #: layer -> regular expression on callgrind_annotate's function name (inclusive counts)
 FUNCTIONS = {
     "plant": r"__pyx_pw_\w*dynamics_\d+advance_floats$",
-    "plant rate evaluations": r"__pyx_pw_\w*rate_function_\d+rates$",
+    "plant rate evaluations": r"__pyx_f_\w*dynamics_\d+PlantRates_evaluate$",
     "controller": r"__pyx_pw_\w*ControllerBlock_\d+step_values$",
     "commander": r"__pyx_pw_\w*AvoidanceCommanderBlock_\d+step$",
     "fmi2DoStep": r"^fmi2DoStep$", "fmi2SetReal": r"^fmi2SetReal$", "fmi2GetReal": r"^fmi2GetReal$",

@@ -134,79 +134,123 @@ def _constants(p: PlantParams) -> tuple:
     return values
 
 
-def rate_function(p: PlantParams, u: Sequence[float]):
+def rate_function(p: PlantParams, u: Sequence[float]) -> "PlantRates":
     """``f(n, e, d, vn, ve, vd, phi, theta, psi, p, q, r, a, b, payload) -> dx/dt`` (a 15-tuple)
-    for inputs ``u`` held constant: the equations of the module docstring on plain floats.
+    for inputs ``u`` held constant: a :class:`PlantRates` called with the state's 15 floats."""
+    return PlantRates(p, u)
+
+
+class PlantRates:
+    """The plant's derivative for inputs held over a step: the equations of the module
+    docstring on plain floats, and the RK4 integrator on them (:meth:`integrate`).
 
     Everything that depends only on the parameters or on the held inputs (torque Qm, the
     tail-rotor terms, the drag factors -rho/2 S_i, the spray flow, the hover induced velocity)
-    is computed once here, so that one evaluation is scalar arithmetic without allocation; the
-    integrator calls it four times per RK4 substep. This is the plant's one implementation of
-    its equations; the mass model is :func:`~eppo_blocks.plant.params.mass_properties`. The
-    plant's tests check it against the same equations written with numpy matrices (rotation
-    product Rz Ry Rx, inertia solve, cross product, the inflow by bracketing:
-    ``tests/plant_reference.py``).
+    is computed once by :meth:`hold`, so that one evaluation is scalar arithmetic without
+    allocation; the integrator evaluates it four times per RK4 substep. This is the plant's one
+    implementation of its equations; the mass model is
+    :func:`~eppo_blocks.plant.params.mass_properties`. The plant's tests check it against the
+    same equations written with numpy matrices (rotation product Rz Ry Rx, inertia solve, cross
+    product, the inflow by bracketing: ``tests/plant_reference.py``).
 
-    With ``airspeed_terms`` on (design.md section 8) the first evaluation solves the main-rotor
-    inflow by Newton's method from hover (v_i = v_h) until the correction is below
-    ``inflow_tolerance`` v_h or after ``inflow_iterations`` steps; every later evaluation of the
-    same function takes two Newton steps from the previous evaluation's solution. The states of
+    :meth:`evaluate` reads a state and writes its derivative into the object's own buffers
+    (``x``, ``y``, ``k``): Python lists here; in the compiled kernel (``dynamics.pxd``, design.md
+    section 11) C arrays of doubles, and :meth:`evaluate` a C function, so that an RK4 stage
+    boxes no float and calls no Python function (the arithmetic and its order are the same).
+
+    With ``airspeed_terms`` on (design.md section 8) the first evaluation after :meth:`hold`
+    solves the main-rotor inflow by Newton's method from hover (v_i = v_h) until the correction
+    is below ``inflow_tolerance`` v_h or after ``inflow_iterations`` steps; every later
+    evaluation takes two Newton steps from the previous evaluation's solution. The states of
     successive RK4 stages are close and Newton converges quadratically: with two steps a 0.02 s
     step equals RK4 on the fully converged oracle to 1e-11 even from strongly perturbed states
-    (one step left 3e-9 there, and costs ~8 us less per communication step). The function keeps the
-    last solution in ``rates.memo = [v_i, Qm, mu, first]`` (the warm start, and what
-    :func:`rotor_state` reports).
+    (one step left 3e-9 there, and costs ~8 us less per communication step). The last solution
+    is the warm start and what :func:`rotor_state` reports (:attr:`memo`,
+    ``[v_i, Qm, mu^2, first]``).
     """
-    # C types for the compiled kernel (design.md section 11); Python ignores these annotations.
-    Ixz: float; sigma: float; CQ: float; DQ: float; xm: float; ym: float; lt: float; Cma: float
-    Cmb: float; kx: float; ky: float; kz: float; gravity: float; te: float; A_lon: float
-    A_lat: float; B_lon: float; B_lat: float; spray_rate: float; vh2_per_T: float; inv_tip: float
-    inv_omega: float; ct_term_per_T: float; two_kmu: float; k_mu2: float; qs_ht: float
-    CLa_ht: float; l_ht: float; qs_vf: float; CLa_vf: float; tolerance: float
-    airspeed: bool; iterations: int
-    (Ixz, sigma, CQ, DQ, xm, ym, lt, Cma, Cmb, kx, ky, kz, gravity, te, A_lon, A_lat, B_lon, B_lat,
-     spray_rate, airspeed, vh2_per_T, inv_tip, inv_omega, ct_term_per_T, two_kmu, k_mu2, qs_ht, CLa_ht,
-     l_ht, qs_vf, CLa_vf, iterations, tolerance) = _constants(p)
-    airframe, mass_model = p.airframe, mass_properties
-    Tm, Tt, dlon, dlat = float(u[0]), float(u[1]), float(u[2]), float(u[3])
-    spray_fraction = min(max(float(u[4]), 0.0), 1.0)           # design.md sections 2.4 and 9
-    spraying = spray_fraction > 0.0
-    wn, we, wd = float(u[5]), float(u[6]), -float(u[7])          # wind given north, east, up
-    Tp = max(Tm, 0.0)
-    Qi_hover = CQ * Tp ** 1.5                                   # induced torque in hover
-    Qm = Qi_hover + DQ                                          # Qm = CQ Tm^1.5 + DQ
-    # Section 8: hover induced velocity v_h^2 = T / (2 rho A); 8 C_T / (a sigma_s) of the flap-back.
-    vh2 = Tp * vh2_per_T
-    vh = math.sqrt(vh2)
-    inv_vh = 1.0 / vh if vh > 0.0 else 0.0
-    ct_term = Tp * ct_term_per_T
-    T_over_omega = Tm * inv_omega
-    stop = tolerance * vh
-    Qi_per_vi = Qi_hover * inv_vh                                # CQ T^1.5 / v_h
-    DQ_k = DQ * k_mu2
-    inv_tip2 = inv_tip * inv_tip
-    flap_0, flap_1 = two_kmu * ct_term * inv_tip, two_kmu * inv_tip * inv_tip    # da/dmu / (Omega R)
-    qsCL_ht, qsCL_vf = qs_ht * CLa_ht, qs_vf * CLa_vf
-    memo = [vh, Qm, 0.0, True]
-    mass_memo = [None, None]                 # last payload and its mass properties (exact reuse)
-    sigma_Tt = sigma * Tt
-    tail_yaw = sigma * lt * Tt
-    ym_Tm, xm_Tm = ym * Tm, xm * Tm
-    a_lon, a_lat = A_lon * dlon, A_lat * dlat
-    b_lon, b_lat = B_lon * dlon, B_lat * dlat
-    dpayload_on = -spray_rate * spray_fraction
-    sin, cos, tan, sqrt = math.sin, math.cos, math.tan, math.sqrt
 
-    def rates(n: float, e: float, d: float, vn: float, ve: float, vd: float, phi: float, theta: float, psi: float,
-              pr: float, qr: float, rr: float, a: float, b: float, payload: float):
+    __slots__ = ('Ixz', 'sigma', 'CQ', 'DQ', 'xm', 'ym', 'lt', 'Cma', 'Cmb', 'kx', 'ky', 'kz', 'gravity', 'te', 'A_lon', 'A_lat', 'B_lon', 'B_lat', 'spray_rate', 'vh2_per_T', 'inv_tip', 'inv_omega', 'ct_term_per_T', 'two_kmu', 'k_mu2', 'qs_ht', 'CLa_ht', 'l_ht', 'qs_vf', 'CLa_vf', 'tolerance', 'airspeed', 'iterations', 'airframe', 'mass_model', 'Tm', 'Tt', 'wn', 'we', 'wd', 'Qm', 'vh2', 'T_over_omega', 'stop', 'Qi_per_vi', 'DQ_k', 'inv_tip2', 'flap_0', 'flap_1', 'qsCL_ht', 'qsCL_vf', 'sigma_Tt', 'tail_yaw', 'ym_Tm', 'xm_Tm', 'a_lon', 'a_lat', 'b_lon', 'b_lat', 'dpayload_on', 'spraying', 'vi', 'Qm_a', 'mu2', 'first', 'mass_payload', 'mass_m', 'mass_Ixx', 'mass_Iyy', 'mass_Izz', 'mass_hm', 'mass_ht', 'x', 'y', 'k')
+
+    def __init__(self, p: PlantParams, u: Sequence[float] | None = None):
+        (self.Ixz, self.sigma, self.CQ, self.DQ, self.xm, self.ym, self.lt, self.Cma, self.Cmb, self.kx, self.ky,
+         self.kz, self.gravity, self.te, self.A_lon, self.A_lat, self.B_lon, self.B_lat, self.spray_rate,
+         self.airspeed, self.vh2_per_T, self.inv_tip, self.inv_omega, self.ct_term_per_T, self.two_kmu, self.k_mu2,
+         self.qs_ht, self.CLa_ht, self.l_ht, self.qs_vf, self.CLa_vf, self.iterations, self.tolerance) = _constants(p)
+        self.airframe, self.mass_model = p.airframe, mass_properties
+        self.y = [0.0] * 15                     # the state of an evaluation
+        self.k = [[0.0] * 15 for _ in range(4)]     # the derivatives of the four RK4 stages
+        self.x = [0.0] * 15                     # the integrator's state
+        self.hold(u if u is not None else (0.0,) * 8)
+
+    def hold(self, u):
+        """Take the inputs ``u`` (held until the next call) and restart the inflow's warm start."""
+        Tm: float; Tt: float; dlon: float; dlat: float; spray_fraction: float; Tp: float; vh: float; vh2: float
+        inv_vh: float; ct_term: float; Qi_hover: float; two_kmu: float; inv_tip: float; sigma: float
+        sigma = self.sigma
+        Tm, Tt, dlon, dlat = float(u[0]), float(u[1]), float(u[2]), float(u[3])
+        spray_fraction = min(max(float(u[4]), 0.0), 1.0)           # design.md sections 2.4 and 9
+        self.spraying = spray_fraction > 0.0
+        self.wn, self.we, self.wd = float(u[5]), float(u[6]), -float(u[7])          # wind given north, east, up
+        self.Tm, self.Tt = Tm, Tt
+        Tp = max(Tm, 0.0)
+        Qi_hover = self.CQ * Tp ** 1.5                              # induced torque in hover
+        self.Qm = Qi_hover + self.DQ                                # Qm = CQ Tm^1.5 + DQ
+        # Section 8: hover induced velocity v_h^2 = T / (2 rho A); 8 C_T / (a sigma_s) of the flap-back.
+        vh2 = Tp * self.vh2_per_T
+        self.vh2 = vh2
+        vh = math.sqrt(vh2)
+        inv_vh = 1.0 / vh if vh > 0.0 else 0.0
+        ct_term = Tp * self.ct_term_per_T
+        self.T_over_omega = Tm * self.inv_omega
+        self.stop = self.tolerance * vh
+        self.Qi_per_vi = Qi_hover * inv_vh                          # CQ T^1.5 / v_h
+        self.DQ_k = self.DQ * self.k_mu2
+        inv_tip, two_kmu = self.inv_tip, self.two_kmu
+        self.inv_tip2 = inv_tip * inv_tip
+        self.flap_0, self.flap_1 = two_kmu * ct_term * inv_tip, two_kmu * inv_tip * inv_tip    # da/dmu / (Omega R)
+        self.qsCL_ht, self.qsCL_vf = self.qs_ht * self.CLa_ht, self.qs_vf * self.CLa_vf
+        self.vi, self.Qm_a, self.mu2, self.first = vh, self.Qm, 0.0, True          # the inflow's warm start
+        self.mass_payload = math.nan             # last payload and its mass properties (exact reuse)
+        self.sigma_Tt = sigma * Tt
+        self.tail_yaw = sigma * self.lt * Tt
+        self.ym_Tm, self.xm_Tm = self.ym * Tm, self.xm * Tm
+        self.a_lon, self.a_lat = self.A_lon * dlon, self.A_lat * dlat
+        self.b_lon, self.b_lat = self.B_lon * dlon, self.B_lat * dlat
+        self.dpayload_on = -self.spray_rate * spray_fraction
+
+    @property
+    def memo(self) -> list:
+        """``[v_i, Qm, mu^2, first]`` of the last evaluation (``first``: none since :meth:`hold`)."""
+        return [self.vi, self.Qm_a, self.mu2, self.first]
+
+    def __call__(self, *x: float) -> tuple:
+        """dx/dt at the state ``x`` (15 floats) as a tuple."""
+        if len(x) != 15:
+            raise TypeError(f"the plant's rate function takes the 15 states, got {len(x)}")
+        y: cython.p_double = self.y
+        out: cython.p_double = self.k[0]
+        for i in range(15):
+            y[i] = float(x[i])
+        self.evaluate(y, out)
+        return tuple([out[i] for i in range(15)])
+
+    def evaluate(self, y, out):
+        """dx/dt at the state ``y`` into ``out`` (15 values each; the equations of the module docstring)."""
         m: float; Ixx: float; Iyy: float; Izz: float; hm: float; ht: float; vi: float
         Z_ht: float; Y_vf: float; N: float; L: float; M: float; fy: float; fz: float   # (not inferred:
         an: float; ae: float; ad: float; Lr: float; Mr: float; Nr: float              # conditional values)
-        if payload == mass_memo[0]:             # the payload repeats across RK stages (k2, k3) and
-            m, Ixx, Iyy, Izz, hm, ht = mass_memo[1]       # through every stage when not spraying
-        else:
-            mass_memo[0], mass_memo[1] = payload, mass_model(airframe, payload)    # the loaded airframe
-            m, Ixx, Iyy, Izz, hm, ht = mass_memo[1]
+        Tm: float; Tt: float; sigma: float; lt: float; l_ht: float; qs_ht: float; qs_vf: float
+        Tm, Tt, sigma, lt, l_ht, qs_ht, qs_vf = self.Tm, self.Tt, self.sigma, self.lt, self.l_ht, self.qs_ht, self.qs_vf
+        Ixz = self.Ixz
+        sin, cos, tan, sqrt = math.sin, math.cos, math.tan, math.sqrt
+        n, e, d, vn, ve, vd, phi, theta, psi = y[0], y[1], y[2], y[3], y[4], y[5], y[6], y[7], y[8]
+        pr, qr, rr, a, b, payload = y[9], y[10], y[11], y[12], y[13], y[14]
+        if payload != self.mass_payload:         # the payload repeats across RK stages (k2, k3) and
+            # through every stage when not spraying: the loaded airframe's mass properties
+            (self.mass_m, self.mass_Ixx, self.mass_Iyy, self.mass_Izz, self.mass_hm,
+             self.mass_ht) = self.mass_model(self.airframe, payload)
+            self.mass_payload = payload
+        m, Ixx, Iyy, Izz, hm, ht = self.mass_m, self.mass_Ixx, self.mass_Iyy, self.mass_Izz, self.mass_hm, self.mass_ht
         hm_Tm = hm * Tm
         # Rotor forces and moments in B (design.md section 2).
         sa, ca, sb, cb = sin(a), cos(a), sin(b), cos(b)
@@ -218,15 +262,16 @@ def rate_function(p: PlantParams, u: Sequence[float]):
         R10, R11, R12 = ct * sp, sfst * sp + cf * cp, cfst * sp - sf * cp
         R20, R21, R22 = -st, sf * ct, cf * ct
         # Air-relative velocity in body axes, v_a = R^T (v - wind).
-        van, vae, vad = vn - wn, ve - we, vd - wd
+        van, vae, vad = vn - self.wn, ve - self.we, vd - self.wd
         vbx = R00 * van + R10 * vae + R20 * vad
         vby = R01 * van + R11 * vae + R21 * vad
         vbz = R02 * van + R12 * vae + R22 * vad
-        if airspeed:
+        if self.airspeed:
             # Section 8. Inflow: v_i sqrt(u_h^2 + (v_i - w)^2) = v_h^2 (momentum theory), Newton
             # on g = v S - v_h^2, g' = S + v (v - w)/S, written as (v S - v_h^2) S / (S^2 + v (v - w)).
+            vh2 = self.vh2
             uh2 = vbx * vbx + vby * vby
-            vi = memo[0]
+            vi = self.vi
             dw = vi - vbz                           # two Newton steps from the warm start ...
             S2 = uh2 + dw * dw
             S = sqrt(S2)
@@ -239,9 +284,10 @@ def rate_function(p: PlantParams, u: Sequence[float]):
             den = S2 + vi * dw
             step = (vi * S - vh2) * S / den if den else 0.0
             vi -= step
-            if memo[3]:                             # ... and at the first evaluation on to the tolerance
-                memo[3] = False
-                for _ in range(iterations - 2):
+            if self.first:                          # ... and at the first evaluation on to the tolerance
+                self.first = False
+                stop = self.stop
+                for _ in range(self.iterations - 2):
                     if -stop <= step <= stop:
                         break
                     dw = vi - vbz
@@ -250,49 +296,49 @@ def rate_function(p: PlantParams, u: Sequence[float]):
                     den = S2 + vi * dw
                     step = (vi * S - vh2) * S / den if den else 0.0
                     vi -= step
-            mu2 = uh2 * inv_tip2
+            mu2 = uh2 * self.inv_tip2
             # Torque: induced CQ T^1.5 v_i/v_h, climb T (-w)/Omega, profile DQ (1 + k mu^2).
-            Qm_a = Qi_per_vi * vi - T_over_omega * vbz + DQ + DQ_k * mu2
-            memo[0] = vi
-            memo[1] = Qm_a
-            memo[2] = mu2
+            Qm_a = self.Qi_per_vi * vi - self.T_over_omega * vbz + self.DQ + self.DQ_k * mu2
+            self.vi = vi
+            self.Qm_a = Qm_a
+            self.mu2 = mu2
             # Fuselage in the downwash (Gavrilets): V = |(u, v, w - v_i)|; the hover download
             # (rho/2) S_z v_h^2 at the same thrust is part of Tm (section 8), so it is taken out.
             wf = vbz - vi
             Vf = sqrt(uh2 + wf * wf)
-            fus_x, fus_y, fus_z = kx * vbx * Vf, ky * vby * Vf, kz * (wf * Vf + vh2)
+            fus_x, fus_y, fus_z = self.kx * vbx * Vf, self.ky * vby * Vf, self.kz * (wf * Vf + vh2)
             # Horizontal stabiliser (at l_ht behind the CG) and vertical fin (at the tail hub):
             # lift C_La |U| w plus flat-plate |w| w, capped at the flat plate (rho/2) S |V|^2.
             w_ht = vbz + l_ht * qr
-            Z_ht = -(qsCL_ht * abs(vbx) + qs_ht * abs(w_ht)) * w_ht
+            Z_ht = -(self.qsCL_ht * abs(vbx) + qs_ht * abs(w_ht)) * w_ht
             cap = qs_ht * (vbx * vbx + w_ht * w_ht)
             Z_ht = cap if Z_ht > cap else (-cap if Z_ht < -cap else Z_ht)
             u_vf, v_vf, w_vf = vbx - ht * qr, vby - lt * rr + ht * pr, vbz + lt * qr    # v_a + w x r
             U2 = u_vf * u_vf + w_vf * w_vf
-            Y_vf = -(qsCL_vf * sqrt(U2) + qs_vf * abs(v_vf)) * v_vf
+            Y_vf = -(self.qsCL_vf * sqrt(U2) + qs_vf * abs(v_vf)) * v_vf
             cap = qs_vf * (U2 + v_vf * v_vf)
             Y_vf = cap if Y_vf > cap else (-cap if Y_vf < -cap else Y_vf)
             # Flap-back: steady a += da/dmu u/(Omega R), b -= da/dmu v/(Omega R),
             # da/dmu = 2 K_mu (4/3 theta_0 - lambda) = 2 K_mu (8 C_T/(a sigma_s) + lambda).
-            flap_mu = flap_0 + flap_1 * (vi - vbz)
+            flap_mu = self.flap_0 + self.flap_1 * (vi - vbz)
             a_mu, b_mu = flap_mu * vbx, -flap_mu * vby
-            N = sigma * Qm_a * cacb - tail_yaw - lt * Y_vf
-            L = hm_Tm * sb - ym_Tm * cacb + sigma * ht * Tt + Cmb * b + ht * Y_vf
-            M = hm_Tm * sa + xm_Tm * cacb + Cma * a + l_ht * Z_ht
+            N = sigma * Qm_a * cacb - self.tail_yaw - lt * Y_vf
+            L = hm_Tm * sb - self.ym_Tm * cacb + sigma * ht * Tt + self.Cmb * b + ht * Y_vf
+            M = hm_Tm * sa + self.xm_Tm * cacb + self.Cma * a + l_ht * Z_ht
         else:
             # Section 2: per-axis fuselage drag F_i = -rho/2 S_i |v_i| v_i, nothing else.
-            fus_x, fus_y, fus_z = kx * abs(vbx) * vbx, ky * abs(vby) * vby, kz * abs(vbz) * vbz
+            fus_x, fus_y, fus_z = self.kx * abs(vbx) * vbx, self.ky * abs(vby) * vby, self.kz * abs(vbz) * vbz
             Y_vf = Z_ht = a_mu = b_mu = 0.0
-            N = sigma * Qm * cacb - tail_yaw
-            L = hm_Tm * sb - ym_Tm * cacb + sigma * ht * Tt + Cmb * b
-            M = hm_Tm * sa + xm_Tm * cacb + Cma * a
+            N = sigma * self.Qm * cacb - self.tail_yaw
+            L = hm_Tm * sb - self.ym_Tm * cacb + sigma * ht * Tt + self.Cmb * b
+            M = hm_Tm * sa + self.xm_Tm * cacb + self.Cma * a
         fx = -Tm * sa + fus_x
-        fy = Tm * sb + sigma_Tt + fus_y + Y_vf
+        fy = Tm * sb + self.sigma_Tt + fus_y + Y_vf
         fz = -Tm * cacb + fus_z + Z_ht
         # Translational: m v' = R f_B + m g e3 (NED).
         an = (R00 * fx + R01 * fy + R02 * fz) / m
         ae = (R10 * fx + R11 * fy + R12 * fz) / m
-        ad = (R20 * fx + R21 * fy + R22 * fz) / m + gravity
+        ad = (R20 * fx + R21 * fy + R22 * fz) / m + self.gravity
         # ZYX Euler kinematics.
         qs_rc = qr * sf + rr * cf
         dphi = pr + qs_rc * tan(theta)
@@ -304,14 +350,55 @@ def rate_function(p: PlantParams, u: Sequence[float]):
         Mr = M - (rr * hx - pr * hz)
         Nr = N - (pr * hy - qr * hx)
         det = Ixx * Izz - Ixz * Ixz
+        te = self.te
+        out[0], out[1], out[2], out[3], out[4], out[5] = vn, ve, vd, an, ae, ad
+        out[6], out[7], out[8] = dphi, dtheta, dpsi
+        out[9], out[10], out[11] = (Izz * Lr + Ixz * Nr) / det, Mr / Iyy, (Ixz * Lr + Ixx * Nr) / det
         # First-order flapping: te a' = -a - te q + A_lon dlon + A_lat dlat (+ a_mu, section 8).
-        return (vn, ve, vd, an, ae, ad, dphi, dtheta, dpsi,
-                (Izz * Lr + Ixz * Nr) / det, Mr / Iyy, (Ixz * Lr + Ixx * Nr) / det,
-                (-a - te * qr + a_lon + a_lat + a_mu) / te, (-b - te * pr + b_lon + b_lat + b_mu) / te,
-                dpayload_on if (spraying and payload > 0.0) else 0.0)
+        out[12] = (-a - te * qr + self.a_lon + self.a_lat + a_mu) / te
+        out[13] = (-b - te * pr + self.b_lon + self.b_lat + b_mu) / te
+        out[14] = self.dpayload_on if (self.spraying and payload > 0.0) else 0.0
+        return 0
 
-    rates.memo = memo
-    return rates
+    def integrate(self, s, n, h, flap):             # (C types: dynamics.pxd)
+        """``n`` RK4 substeps of length ``h`` from the state ``s`` (15 floats; a new list back),
+        the flapping angles kept within ``flap`` and the payload at or above zero after each::
+
+            k1 = f(x),  k2 = f(x + h/2 k1),  k3 = f(x + h/2 k2),  k4 = f(x + h k3)
+            x <- x + h/6 (k1 + 2 k2 + 2 k3 + k4)
+
+        element by element, in the operation order of the array form."""
+        i: cython.int
+        x: cython.p_double = self.x
+        y: cython.p_double = self.y
+        k1: cython.p_double = self.k[0]
+        k2: cython.p_double = self.k[1]
+        k3: cython.p_double = self.k[2]
+        k4: cython.p_double = self.k[3]
+        half: float; sixth: float
+        half, sixth = 0.5 * h, h / 6.0
+        if len(s) != 15:
+            raise ValueError(f"the plant's state has 15 values, got {len(s)}")
+        for i in range(15):
+            x[i] = s[i]
+        for _ in range(n):
+            self.evaluate(x, k1)
+            for i in range(15):
+                y[i] = x[i] + half * k1[i]
+            self.evaluate(y, k2)
+            for i in range(15):
+                y[i] = x[i] + half * k2[i]
+            self.evaluate(y, k3)
+            for i in range(15):
+                y[i] = x[i] + h * k3[i]
+            self.evaluate(y, k4)
+            for i in range(15):
+                x[i] = x[i] + sixth * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+            x[12] = min(max(x[12], -flap), flap)
+            x[13] = min(max(x[13], -flap), flap)
+            if x[14] < 0.0:
+                x[14] = 0.0
+        return [x[i] for i in range(15)]
 
 
 def rotor_state(p: PlantParams, x: Sequence[float], u: Sequence[float]) -> dict[str, float]:
@@ -319,7 +406,7 @@ def rotor_state(p: PlantParams, x: Sequence[float], u: Sequence[float]) -> dict[
     from one evaluation of :func:`rate_function` (no second implementation of the torque)."""
     f = rate_function(p, u)
     f(*[float(v) for v in x])
-    vi, Qm, mu2, _ = f.memo
+    vi, Qm, mu2 = f.vi, f.Qm_a, f.mu2
     return {"v_i": float(vi), "Qm": float(Qm), "mu": math.sqrt(mu2)}
 
 
@@ -361,37 +448,19 @@ def advance(x: Sequence[float], u: Sequence[float], step: float, p: PlantParams)
 def advance_floats(x: list[float], u: Sequence[float], step: float, p: PlantParams) -> list[float]:
     """:func:`advance` on a list of floats, returning a new list (what the FMU wrapper calls).
 
-    Classical RK4 with substep h on f = :func:`rate_function` (inputs held)::
-
-        k1 = f(x),  k2 = f(x + h/2 k1),  k3 = f(x + h/2 k2),  k4 = f(x + h k3)
-        x <- x + h/6 (k1 + 2 k2 + 2 k3 + k4)
-
-    written on Python floats: a 15-state system is far too small for numpy to pay off (an
-    array operation costs about a microsecond, the scalar arithmetic of a whole stage less),
-    so the stages are list comprehensions and the derivative is plain scalar code. The
-    operation order is that of the array form, so the results are the same bit for bit.
+    Classical RK4 with substep h on f = :func:`rate_function` (inputs held),
+    :meth:`PlantRates.integrate`: a 15-state system is far too small for numpy to pay off (an
+    array operation costs about a microsecond, the scalar arithmetic of a whole stage less), so
+    the stages are scalar loops and the derivative is plain scalar code (in the compiled kernel
+    on C arrays). The operation order is that of the array form, so the results are the same
+    bit for bit.
     """
     check_inputs(u)
     if not step > 0.0:
         raise ValueError(f"communication step must be positive, got {step!r}")
     u_sat, _ = saturate_inputs(u, p)
     n = substeps_for(step, p.numerics.substep)
-    h = step / n
-    half, sixth = 0.5 * h, h / 6.0
-    flap = p.limits.flap_max
-    f = rate_function(p, u_sat)
-    s = x
-    for _ in range(n):
-        k1 = f(*s)
-        k2 = f(*[xi + half * ki for xi, ki in zip(s, k1)])
-        k3 = f(*[xi + half * ki for xi, ki in zip(s, k2)])
-        k4 = f(*[xi + h * ki for xi, ki in zip(s, k3)])
-        s = [xi + sixth * (a + 2.0 * b + 2.0 * c + d) for xi, a, b, c, d in zip(s, k1, k2, k3, k4)]
-        s[12] = min(max(s[12], -flap), flap)
-        s[13] = min(max(s[13], -flap), flap)
-        if s[14] < 0.0:
-            s[14] = 0.0
-    return s
+    return PlantRates(p, u_sat).integrate(x, n, step / n, p.limits.flap_max)
 
 
 def initial_state(p: PlantParams, *, x: float = 0.0, y: float = 0.0, h: float = 0.0, vx: float = 0.0,
