@@ -53,6 +53,7 @@ step, fixed-step RK4 with the internal substep, flapping and payload kept in ran
 from __future__ import annotations
 
 import math
+from threading import get_ident
 from typing import Any, Mapping, Sequence
 
 import numpy as np
@@ -418,7 +419,7 @@ def saturate_inputs(u: Sequence[float], p: PlantParams) -> tuple[list[float], bo
     out[1] = min(max(u[1], -lim.Tt_max), lim.Tt_max)
     out[2] = min(max(u[2], -lim.cyclic_max), lim.cyclic_max)
     out[3] = min(max(u[3], -lim.cyclic_max), lim.cyclic_max)
-    return out, any(a != b for a, b in zip(out[:4], u[:4]))
+    return out, out[0] != u[0] or out[1] != u[1] or out[2] != u[2] or out[3] != u[3]
 
 
 def check_inputs(u: Sequence[float]) -> None:
@@ -460,7 +461,26 @@ def advance_floats(x: list[float], u: Sequence[float], step: float, p: PlantPara
         raise ValueError(f"communication step must be positive, got {step!r}")
     u_sat, _ = saturate_inputs(u, p)
     n = substeps_for(step, p.numerics.substep)
-    return PlantRates(p, u_sat).integrate(x, n, step / n, p.limits.flap_max)
+    rates = _rates_for(p)
+    rates.hold(u_sat)
+    return rates.integrate(x, n, step / n, p.limits.flap_max)
+
+
+_RATES: dict[tuple[int, int], tuple] = {}
+
+
+def _rates_for(p: PlantParams) -> PlantRates:
+    """The integrator's :class:`PlantRates` of ``p``, made once per parameter object and thread
+    (:meth:`PlantRates.hold` restarts it at every step: nothing of a step is kept for the next)."""
+    key = (id(p), get_ident())
+    cached = _RATES.get(key)
+    if cached is not None and cached[0] is p:
+        return cached[1]
+    if len(_RATES) > 16:                         # parameter objects come and go (tests, studies)
+        _RATES.clear()
+    rates = PlantRates(p)
+    _RATES[key] = (p, rates)
+    return rates
 
 
 def initial_state(p: PlantParams, *, x: float = 0.0, y: float = 0.0, h: float = 0.0, vx: float = 0.0,
