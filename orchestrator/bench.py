@@ -29,10 +29,11 @@ minima and of the process CPU times (this process's, all its threads; the FMUs r
 
 Also measured:
 
-- **batch throughput**: the paper's four runs (both fields, both payloads; engine b) through
-  ``eppo batch``'s runner with 1 and with 2 workers, on its local process pool and
+- **batch throughput**: the paper's four runs (both fields, both payloads; engine b) under
+  4 random light winds each (16 runs, so that the pool's start-up is a small part, as in a
+  real study; 4 with ``--quick``) through ``eppo batch``'s runner with 1 and with 2 workers, on its local process pool and
   on a Dask LocalCluster of worker processes; runs per minute and the speed-up of 2 workers
-  over 1;
+  over 1 on wall time and on the workers' CPU time;
 - **cost against simulated duration**: engine (b) at 1/8, 1/4, 1/2 and all of the horizon;
 - **cost against the number of obstacles**: engine (b) with 0, 4, 8, 16 and 32 obstacles
   (the commander's maximum) placed alongside the route, alternately left and right, beyond
@@ -243,29 +244,39 @@ def measure_memory(key: str, setup: Setup, timeout: float = 900.0) -> dict:
 # -- batch throughput --------------------------------------------------------------------------------
 
 BATCH_GRID = {"method": ["improved", "traditional"], "payload": list(defaults.PAPER_PAYLOADS)}
+#: Monte-Carlo samples of the batch study, each flown at the 4 grid points: 16 runs, so that each of
+#: 2 workers flies 8 and the pool's start-up (the workers' imports, the first FMU extraction) is
+#: a small part of the study, as in a real one (with 4 runs it dominated: 1.45 wall, 1.60 CPU).
+BATCH_SAMPLES = 4
+BATCH_SEED = 20160243
+#: a light random constant wind per sample (m/s): flights of the paper run's cost, not four copies
+BATCH_WIND_MAX = 1.0
 
 
-def batch_study(setup: Setup, folder: Path, name: str):
-    """The paper's four runs (both fields x both payloads) over the bench's horizon, as an
-    ``eppo batch`` study file in ``folder``, without traces."""
+def batch_study(setup: Setup, folder: Path, name: str, samples: int = BATCH_SAMPLES):
+    """The paper's four grid points (both fields x both payloads) times ``samples`` random light
+    winds over the bench's horizon, as an ``eppo batch`` study file in ``folder``, without traces."""
     from orchestrator.studies.batch.study import load_study
     scenario = setup.scenario_path or "scenario_paper"
     grid = "\n".join(f"{key} = {json.dumps(values)}" for key, values in BATCH_GRID.items())
     folder.mkdir(parents=True, exist_ok=True)
     path = folder / f"{name}.toml"
-    path.write_text(f"# written by eppo bench\nname = {json.dumps(name)}\nscenario = {json.dumps(scenario)}\n\n"
-                    f"[set]\nstop_time = {setup.stop_time!r}\n\n[grid]\n{grid}\n\n[output]\ntraces = false\n")
+    path.write_text(f"# written by eppo bench\nname = {json.dumps(name)}\nscenario = {json.dumps(scenario)}\n"
+                    f"seed = {BATCH_SEED}\n\n[set]\nstop_time = {setup.stop_time!r}\n\n[grid]\n{grid}\n\n"
+                    f"[random]\nsamples = {int(samples)}\n\n[random.wind]\n"
+                    f"speed = {{ dist = \"uniform\", low = 0.0, high = {BATCH_WIND_MAX!r} }}\n\n"
+                    f"[output]\ntraces = false\n")
     return load_study(path)
 
 
-def bench_batch_runner(setup: Setup, out: Path, workers: int, dask: bool) -> dict:
-    """The four runs through ``eppo batch``'s runner (orchestrator/studies/batch/run.py): its local
+def bench_batch_runner(setup: Setup, out: Path, workers: int, dask: bool, samples: int = BATCH_SAMPLES) -> dict:
+    """The study's runs (:func:`batch_study`) through ``eppo batch``'s runner (orchestrator/studies/batch/run.py): its local
     process pool of ``workers`` or a Dask LocalCluster of ``workers`` processes (one thread
     each, started before the clock runs). The wall time is the runner's own (pool start-up
     and the workers' first imports included, as a user sees them)."""
     from orchestrator.studies.batch.run import run_batch
     name = f"{'dask' if dask else 'pool'}_{workers}"
-    study = batch_study(setup, out / "batch", name)
+    study = batch_study(setup, out / "batch", name, samples)
     folder = out / "batch" / name
     shutil.rmtree(folder, ignore_errors=True)
     children = resource.getrusage(resource.RUSAGE_CHILDREN)      # the workers' CPU time, once they end
@@ -296,15 +307,17 @@ def _failed_rows(folder: Path) -> int:
         return sum(1 for row in csv.DictReader(handle) if row.get("status") != "ok")
 
 
-def bench_batch(setup: Setup, out: Path, use_dask: bool, log) -> dict:
+def bench_batch(setup: Setup, out: Path, use_dask: bool, log, samples: int = BATCH_SAMPLES) -> dict:
     """Runs per minute with 1 and 2 workers, process pool and Dask (module docstring)."""
-    result: dict = {"engine": "fmu (b), eppo batch's runner", "study": f"the paper's 4 runs ({', '.join(BATCH_GRID)})"}
+    result: dict = {"engine": "fmu (b), eppo batch's runner",
+                    "study": f"the paper's 4 grid points ({', '.join(BATCH_GRID)}) x {samples} random light winds "
+                             f"(up to {BATCH_WIND_MAX:g} m/s): {4 * samples} runs"}
     for kind, dask in (("process_pool", False), ("dask", True)):
         if dask and not use_dask:
             result[kind] = {"status": "skipped"}
             continue
         try:
-            entry: dict = {str(w): bench_batch_runner(setup, out, w, dask) for w in (1, 2)}
+            entry: dict = {str(w): bench_batch_runner(setup, out, w, dask, samples) for w in (1, 2)}
         except ImportError as exc:
             result[kind] = {"status": f"not measured: {exc}"}
             log(f"  {kind}: not measured ({exc})")
@@ -482,7 +495,7 @@ def run_bench(out: Path, *, repeat: int = DEFAULT_REPEAT, quick: bool = False, f
                                           baseline_tree=baseline_tree, baseline_fmus=baseline_fmus)
     if "batch" not in skip:
         log("batch throughput:")
-        report["batch"] = bench_batch(setup, out, "dask" not in skip, log)
+        report["batch"] = bench_batch(setup, out, "dask" not in skip, log, 1 if quick else BATCH_SAMPLES)
     if "scaling" not in skip:
         log("scaling:")
         report["scaling"] = bench_scaling(setup, repeat, quick, log)
@@ -570,7 +583,8 @@ def format_report(report: dict) -> str:
         entry = batch.get(kind, {})
         if entry.get("status") == "ok":
             lines.append(f"{kind}: {entry['1']['runs_per_minute']:.1f} runs/min (1 worker), "
-                         f"{entry['2']['runs_per_minute']:.1f} (2 workers), x{entry['speedup_2_over_1']:.2f}")
+                         f"{entry['2']['runs_per_minute']:.1f} (2 workers), x{entry['speedup_2_over_1']:.2f} wall, "
+                         f"x{entry.get('speedup_2_over_1_cpu', math.nan):.2f} CPU time ({entry['1']['runs']} runs)")
         elif entry:
             lines.append(f"{kind}: {entry.get('status')}")
     scaling = report.get("scaling")
