@@ -10,7 +10,7 @@ cdef class PlantRates:
     cdef public double ct_term_per_T, two_kmu, k_mu2, qs_ht, CLa_ht, l_ht, qs_vf, CLa_vf, tolerance
     cdef public bint airspeed
     cdef public int iterations
-    cdef object airframe, mass_model
+    cdef object mass_constants, mass_model
     # held inputs and the terms that depend only on them (hold)
     cdef public double Tm, Tt, wn, we, wd, Qm, vh2, T_over_omega, stop, Qi_per_vi, DQ_k, inv_tip2
     cdef public double flap_0, flap_1, qsCL_ht, qsCL_vf, sigma_Tt, tail_yaw, ym_Tm, xm_Tm

@@ -59,7 +59,8 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 
 from eppo_blocks.frames import down_from_up, up_from_down
-from eppo_blocks.plant.params import PlantParams, mass_properties
+from eppo_blocks.plant.mass import airframe_mass_constants, loaded_mass_properties
+from eppo_blocks.plant.params import PlantParams
 
 STATE_NAMES = ("n", "e", "d", "vn", "ve", "vd", "phi", "theta", "psi", "p", "q", "r",
                "a_flap", "b_flap", "payload")
@@ -170,14 +171,14 @@ class PlantRates:
     ``[v_i, Qm, mu^2, first]``).
     """
 
-    __slots__ = ('Ixz', 'sigma', 'CQ', 'DQ', 'xm', 'ym', 'lt', 'Cma', 'Cmb', 'kx', 'ky', 'kz', 'gravity', 'te', 'A_lon', 'A_lat', 'B_lon', 'B_lat', 'spray_rate', 'vh2_per_T', 'inv_tip', 'inv_omega', 'ct_term_per_T', 'two_kmu', 'k_mu2', 'qs_ht', 'CLa_ht', 'l_ht', 'qs_vf', 'CLa_vf', 'tolerance', 'airspeed', 'iterations', 'airframe', 'mass_model', 'Tm', 'Tt', 'wn', 'we', 'wd', 'Qm', 'vh2', 'T_over_omega', 'stop', 'Qi_per_vi', 'DQ_k', 'inv_tip2', 'flap_0', 'flap_1', 'qsCL_ht', 'qsCL_vf', 'sigma_Tt', 'tail_yaw', 'ym_Tm', 'xm_Tm', 'a_lon', 'a_lat', 'b_lon', 'b_lat', 'dpayload_on', 'spraying', 'vi', 'Qm_a', 'mu2', 'first', 'mass_payload', 'mass_m', 'mass_Ixx', 'mass_Iyy', 'mass_Izz', 'mass_hm', 'mass_ht', 'x', 'y', 'k')
+    __slots__ = ('Ixz', 'sigma', 'CQ', 'DQ', 'xm', 'ym', 'lt', 'Cma', 'Cmb', 'kx', 'ky', 'kz', 'gravity', 'te', 'A_lon', 'A_lat', 'B_lon', 'B_lat', 'spray_rate', 'vh2_per_T', 'inv_tip', 'inv_omega', 'ct_term_per_T', 'two_kmu', 'k_mu2', 'qs_ht', 'CLa_ht', 'l_ht', 'qs_vf', 'CLa_vf', 'tolerance', 'airspeed', 'iterations', 'mass_constants', 'mass_model', 'Tm', 'Tt', 'wn', 'we', 'wd', 'Qm', 'vh2', 'T_over_omega', 'stop', 'Qi_per_vi', 'DQ_k', 'inv_tip2', 'flap_0', 'flap_1', 'qsCL_ht', 'qsCL_vf', 'sigma_Tt', 'tail_yaw', 'ym_Tm', 'xm_Tm', 'a_lon', 'a_lat', 'b_lon', 'b_lat', 'dpayload_on', 'spraying', 'vi', 'Qm_a', 'mu2', 'first', 'mass_payload', 'mass_m', 'mass_Ixx', 'mass_Iyy', 'mass_Izz', 'mass_hm', 'mass_ht', 'x', 'y', 'k')
 
     def __init__(self, p: PlantParams, u: Sequence[float] | None = None):
         (self.Ixz, self.sigma, self.CQ, self.DQ, self.xm, self.ym, self.lt, self.Cma, self.Cmb, self.kx, self.ky,
          self.kz, self.gravity, self.te, self.A_lon, self.A_lat, self.B_lon, self.B_lat, self.spray_rate,
          self.airspeed, self.vh2_per_T, self.inv_tip, self.inv_omega, self.ct_term_per_T, self.two_kmu, self.k_mu2,
          self.qs_ht, self.CLa_ht, self.l_ht, self.qs_vf, self.CLa_vf, self.iterations, self.tolerance) = _constants(p)
-        self.airframe, self.mass_model = p.airframe, mass_properties
+        self.mass_constants, self.mass_model = airframe_mass_constants(p.airframe), loaded_mass_properties
         self.y = [0.0] * 15                     # the state of an evaluation
         self.k = [[0.0] * 15 for _ in range(4)]     # the derivatives of the four RK4 stages
         self.x = [0.0] * 15                     # the integrator's state
@@ -249,7 +250,7 @@ class PlantRates:
         if payload != self.mass_payload:         # the payload repeats across RK stages (k2, k3) and
             # through every stage when not spraying: the loaded airframe's mass properties
             (self.mass_m, self.mass_Ixx, self.mass_Iyy, self.mass_Izz, self.mass_hm,
-             self.mass_ht) = self.mass_model(self.airframe, payload)
+             self.mass_ht) = self.mass_model(self.mass_constants, payload)
             self.mass_payload = payload
         m, Ixx, Iyy, Izz, hm, ht = self.mass_m, self.mass_Ixx, self.mass_Iyy, self.mass_Izz, self.mass_hm, self.mass_ht
         hm_Tm = hm * Tm

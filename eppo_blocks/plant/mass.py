@@ -23,13 +23,25 @@ def mass_properties(airframe: Airframe, payload_mass: float) -> tuple[float, flo
 
     Returns (m, Ixx, Iyy, Izz, hm, ht).
     """
+    return loaded_mass_properties(airframe_mass_constants(airframe), payload_mass)
+
+
+def airframe_mass_constants(airframe: Airframe) -> tuple:
+    """The airframe values :func:`loaded_mass_properties` reads, as one tuple: (m_e, d, s, Ixx_e,
+    Iyy_e, Izz_e, hm, ht) (the plant's integrator reads them once, not at every RK4 stage)."""
+    return (airframe.mass_empty, airframe.tank_offset, airframe.tank_side, airframe.Ixx_empty, airframe.Iyy_empty,
+            airframe.Izz_empty, airframe.hm, airframe.ht)
+
+
+def loaded_mass_properties(constants: tuple, payload_mass: float) -> tuple[float, float, float, float, float, float]:
+    """:func:`mass_properties` on the values of :func:`airframe_mass_constants` (its formulas)."""
     # C doubles when compiled (design.md section 11); Python ignores these annotations.
     m_e: float; m_p: float; m: float; d: float; s: float; z_c: float; cube: float; reduced: float
-    m_e, m_p = airframe.mass_empty, max(payload_mass, 0.0)
+    Ixx_e: float; Iyy_e: float; Izz_e: float; hm: float; ht: float
+    m_e, d, s, Ixx_e, Iyy_e, Izz_e, hm, ht = constants
+    m_p = max(payload_mass, 0.0)
     m = m_e + m_p
-    d, s = airframe.tank_offset, airframe.tank_side
     z_c = m_p * d / m
     cube = m_p * s * s / 6.0
     reduced = m_e * m_p / m * d * d
-    return (m, airframe.Ixx_empty + cube + reduced, airframe.Iyy_empty + cube + reduced,
-            airframe.Izz_empty + cube, airframe.hm + z_c, airframe.ht + z_c)
+    return (m, Ixx_e + cube + reduced, Iyy_e + cube + reduced, Izz_e + cube, hm + z_c, ht + z_c)
