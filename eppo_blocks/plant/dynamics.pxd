@@ -26,4 +26,4 @@ cdef class PlantRates:
 
     cpdef hold(self, u)
     cdef int evaluate(self, double* y, double* out) except -1
-    cpdef list integrate(self, list s, int n, double h, double flap)
+    cpdef list integrate(self, s, int n, double h, double flap)
