@@ -93,7 +93,7 @@ def body_velocity(vx: float, vy: float, vh: float, phi: float, theta: float, psi
     return u, v, w
 
 
-def _newton_inflow(vi: float, uh2: float, w: float, vh2: float, steps: int) -> float:
+def _newton_inflow(vi: float, uh2: float, w: float, vh2: float, steps) -> float:
     """``steps`` Newton steps on v S - v_h^2 = 0 from ``vi`` (module docstring; the plant's form)."""
     dw: float; S2: float; den: float; S: float              # C doubles when compiled (design.md 11)
     sqrt = math.sqrt
@@ -126,7 +126,7 @@ def _torque_constants(n) -> tuple:
     return values
 
 
-def _torque(Tm: float, uh2: float, w: float, constants: tuple, vi: float | None, steps: int | None):
+def _torque(Tm: float, uh2: float, w: float, constants: tuple, vi, steps):
     """:func:`nominal_torque` on the constants of :func:`_torque_constants`."""
     CQ: float; DQ: float; vh2_per_T: float; inv_omega: float; k_mu2: float     # C doubles when compiled
     Tp: float; Qi_hover: float; Q_climb_profile: float; vh2: float; vh: float
