@@ -273,7 +273,9 @@ def bench_batch_runner(setup: Setup, out: Path, workers: int, dask: bool, sample
     """The study's runs (:func:`batch_study`) through ``eppo batch``'s runner (orchestrator/studies/batch/run.py): its local
     process pool of ``workers`` or a Dask LocalCluster of ``workers`` processes (one thread
     each, started before the clock runs). The wall time is the runner's own (pool start-up
-    and the workers' first imports included, as a user sees them)."""
+    and the workers' first imports included, as a user sees them). The missions' obstacle-free
+    reference flights are left out (``free_times=False``): they would add 8 flights three times
+    as long to the workers' CPU time, which the runner's wall time does not count."""
     from orchestrator.studies.batch.run import run_batch
     name = f"{'dask' if dask else 'pool'}_{workers}"
     study = batch_study(setup, out / "batch", name, samples)
@@ -286,10 +288,10 @@ def bench_batch_runner(setup: Setup, out: Path, workers: int, dask: bool, sample
             with LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None,
                               silence_logs=40) as cluster:
                 result = run_batch(study, folder, scheduler=cluster.scheduler_address, fmu_dir=setup.fmu_dir,
-                                   log=lambda *_: None, progress_stream=quiet, report=False)
+                                   log=lambda *_: None, progress_stream=quiet, report=False, free_times=False)
         else:
             result = run_batch(study, folder, workers=workers, fmu_dir=setup.fmu_dir, log=lambda *_: None,
-                               progress_stream=quiet, report=False)
+                               progress_stream=quiet, report=False, free_times=False)
     failed = _failed_rows(folder)
     ended = resource.getrusage(resource.RUSAGE_CHILDREN)
     cpu = (ended.ru_utime - children.ru_utime) + (ended.ru_stime - children.ru_stime)

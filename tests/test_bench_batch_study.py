@@ -23,3 +23,12 @@ def test_bench_batch_study_has_16_seeded_runs_of_light_wind(tmp_path):
     again = plan_study(batch_study(setup, tmp_path / "b", "bench", BATCH_SAMPLES))
     assert _winds(again) == winds
     assert len(plan_study(batch_study(setup, tmp_path / "c", "quick", 1)).runs) == 4
+
+
+def test_bench_times_the_runs_without_the_obstacle_free_flights(tmp_path, built_fmus):
+    from orchestrator.bench import bench_batch_runner
+    from orchestrator.studies.batch.free_time import FREE_FILE
+    fmu_dir = str(next(iter(built_fmus.values())).parent)
+    got = bench_batch_runner(Setup(fmu_dir, "", 1.0), tmp_path, 1, False, samples=1)
+    assert got["runs"] == 4 and got["failed_runs"] == 0 and got["workers_cpu_s"] > 0.0
+    assert not (tmp_path / "batch" / "pool_1" / FREE_FILE).exists()

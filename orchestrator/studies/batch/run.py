@@ -189,8 +189,12 @@ class BatchResult:
 
 def run_batch(study: Study | str | Path, out_dir: Path | str | None = None, *, workers: int | None = None,
               scheduler: str | None = None, resume: bool = False, fmu_dir: Path | str = defaults.FMU_DIR,
-              log=print, progress_stream=None, report: bool = True, executor=None) -> BatchResult:
-    """Plan the study (every check before any run), run what is missing, store, report."""
+              log=print, progress_stream=None, report: bool = True, executor=None,
+              free_times: bool = True) -> BatchResult:
+    """Plan the study (every check before any run), run what is missing, store, report.
+
+    ``free_times=False`` leaves out the missions' obstacle-free flights (the fair time criterion's
+    reference, flown after the runs): ``eppo bench`` times the runs alone, on wall and CPU time."""
     study = study if isinstance(study, Study) else load_study(study)
     plan = plan_study(study)
     out = Path(out_dir) if out_dir is not None else Path("out/batch") / study.name
@@ -216,7 +220,8 @@ def run_batch(study: Study | str | Path, out_dir: Path | str | None = None, *, w
             raise RuntimeError(f"{len(missing)} planned runs have no result (first: {missing[0]})")
         store.finalise()
         # the fair time criterion's reference: each mission flown without obstacles (design.md section 3b)
-        obstacle_free_times(plan, out, executor, source, log=log)
+        if free_times:
+            obstacle_free_times(plan, out, executor, source, log=log)
     finally:
         store.close()
     session = {"ran": len(pending), "wall_s": wall, "runs_per_min": 60.0 * len(pending) / wall if wall > 0 else None,
