@@ -84,14 +84,14 @@ def test_a_field_base_plans_missions_with_obstacles_inside_the_field(tmp_path):
 
 @pytest.mark.parametrize("extra, key, words", [
     ('scenario = "scenario_paper"\n', "scenario", "exactly one of"),
-    ("", "grid.resume[1]", "breakpoint"),
+    ("", "grid.resume[1]", "'rewind'"),
     ("[random.field]\nranges = \"batch_hard_ranges\"\n", "random.field", "keeps its field"),
 ])
 def test_mission_study_errors_name_the_key(tmp_path, extra, key, words):
     path = _files(tmp_path, extra=extra)
     if key == "grid.resume[1]":
         path.write_text(path.read_text().replace('resume = ["projection", "next_swath"]',
-                                                 'resume = ["projection", "breakpoint"]'))
+                                                 'resume = ["projection", "rewind"]'))
     if key == "scenario":
         path.write_text(extra + path.read_text())
         extra = ""

@@ -111,7 +111,9 @@ def test_evaluate_does_not_move_the_state_and_state_round_trips():
     assert s.abandoned == -1
     s.command(2.0, 20.0, 0.0, 4.0, False)
     saved = s.get_state()
-    assert saved == {"segment": 0, "abandoned": 0, "sprayed": True, "skip_to": -1, "skip_from": [0.0, 0.0]}
+    assert saved == {"segment": 0, "abandoned": 0, "sprayed": True, "skip_to": -1, "skip_from": [0.0, 0.0],
+                     "bp_phase": 0, "bp_k": -1, "bp_s": 0.0, "bp_leg": [0.0, 0.0, 0.0, 0.0], "bp_open": 0.0,
+                     "bp_opened": False, "bp_turn": 0.0}
     t = logic(resume=RESUME_NEXT_SWATH)
     t.set_state(saved)
     assert t.command(0.0, 40.0, 0.0, 4.0, False) == 0.0

@@ -139,9 +139,9 @@ class AvoidanceCommanderBlock:
         self.spray_logic = None
         if params.spray_logic is not None:            # design.md section 9: the mission's nozzle logic
             from eppo_blocks.commander.spray_logic import SprayLogic
-            # the paper's fields fly the route themselves and may skip it; the shipped layer flies its plan
+            # its resume legs keep clear of the obstacles (flown by the paper's fields and the safety layer)
             self.spray_logic = SprayLogic(params.route, params.cruise_speed, params.spray_logic,
-                                          obstacles=None if params.safety_layer else params.obstacles)
+                                          obstacles=params.obstacles)
         self.safety_layer = None
         if params.safety_layer:                       # design.md section 3b: the shipped commander's layer
             from eppo_blocks.commander.safety_layer import SafetyLayer
@@ -202,12 +202,13 @@ class AvoidanceCommanderBlock:
             return self.safety_layer.evaluate(x, y, h, vx, vy, _vh, _psi, dt)
         p, c, state = self.params, self.params.field, self.state
         last = len(self.segments) - 1
-        leg = self.spray_logic.skip_leg(x, y) if self.spray_logic is not None else None
+        active = self.spray_logic.active_leg(x, y) if self.spray_logic is not None else None
+        leg = None if active is None else active[0]
         if leg is None:
             k = advance_segment(self.segments, state.segment, x, y)
             route = self.segments
-        else:                   # a mission's next-swath skip (design.md section 9): the direct leg, index held
-            k, route = self.spray_logic.skip_to, (leg, self.segments[last])
+        else:                   # a mission's resume leg (design.md section 9): the leg, the route's index held
+            k, route = active[1], (leg, self.segments[last])
         gd = nominal_guidance(route, k if leg is None else 0, x, y, h, cruise_speed=p.cruise_speed,
                               spray_height=p.spray_height, lookahead=self.guidance_lookahead(vx, vy), k_h=c.k_h,
                               vh_up_max=c.vh_up_max, vh_down_max=c.vh_down_max, approach_distance=c.approach_distance)

@@ -313,7 +313,7 @@ def flat_parameter_table() -> list[tuple[str, str, str, str]]:
 # -- the spray logic's flat parameters (design.md section 9, eppo_blocks/commander/spray_logic.py) ----------
 
 SPRAY_REALS = ("line_tolerance", "heading_tolerance", "min_speed", "turn_speed", "turn_decel", "lookahead_time",
-               "lookahead_min", "skip_clearance")
+               "lookahead_min", "skip_clearance", "return_clearance")
 SPRAY_INTEGERS = ("flow_mode", "resume")
 
 
@@ -359,6 +359,8 @@ SPRAY_REAL_ROWS = (
     ("lookahead_min", "m", "least speed-scheduled look-ahead"),
     ("skip_clearance", "m", "next swath: the direct leg to the next swath is flown once it clears every "
      "obstacle's footprint by this"),
+    ("return_clearance", "m", "breakpoint: the return leg ends where the line comes within this of an obstacle's "
+     "footprint, and is not flown if shorter"),
 )
 
 

@@ -42,6 +42,7 @@ from eppo_blocks.commander.guidance import advance_segment, make_segments, nomin
 from eppo_blocks.commander.obstacles import CLASS_NONE, CLASS_TALL, SHAPE_CONE, SHAPE_CUBOID, signed_clearance
 from eppo_blocks.commander.potential import NO_FORCE, improved_force, traditional_force
 from eppo_blocks.commander.route_planner import clear_waypoints, footprint, footprint_clearance, plan_route
+from eppo_blocks.commander.spray_logic import nearest_planned_segment, route_indices
 from eppo_blocks.commander.safety_filter import barrier_constraint, clearance_gradient, filter_velocity, heading_speed_limit
 
 if TYPE_CHECKING:
@@ -76,6 +77,7 @@ class SafetyLayer:
         self.plan = plan_route(route, footprints, inflations, int(s.plan_circle_vertices),
                                int(s.plan_corner_vertices), keep_line=bool(s.plan_keep_line))
         self.segments = make_segments(self.plan.waypoints)
+        self.route_index = route_indices(route, self.plan.waypoints)     # a mission's resume legs rejoin the plan
         n = len(self.segments)
         self.suffix = [0.0] * (n + 1)                     # remaining route length after segment j's end
         for j in range(n - 1, -1, -1):
@@ -119,22 +121,28 @@ class SafetyLayer:
         # a waypoint in a notch between areas (where the barriers slow the helicopter) is not orbited.
         while k < last and math.hypot(segs[k].bx - x, segs[k].by - y) <= s.plan_buffer:
             k = advance_segment(segs, k + 1, x, y)
-        gd = nominal_guidance(segs, k, x, y, h, cruise_speed=p.cruise_speed, spray_height=p.spray_height,
+        # A mission's resume leg (design.md section 9): flown as the nominal path, the plan rejoined at its end.
+        active = block.spray_logic.active_leg(x, y) if block.spray_logic is not None else None
+        if active is not None:
+            leg = active[0]
+            k = nearest_planned_segment(segs, self.route_index, active[1], leg.bx, leg.by)
+            segs = (leg, self.segments[last])
+        gd = nominal_guidance(segs, 0 if active else k, x, y, h, cruise_speed=p.cruise_speed, spray_height=p.spray_height,
                               lookahead=block.guidance_lookahead(vx, vy), k_h=c.k_h, vh_up_max=c.vh_up_max, vh_down_max=c.vh_down_max,
                               approach_distance=c.approach_distance)
         reached = state.goal_reached or (k == last and gd.goal_distance <= c.goal_radius)
         speed = math.hypot(vx, vy)
-        goal = segs[last]
+        goal = self.segments[last]
         # [S5] goal capture: on the last leg within the look-ahead of the goal, and after the goal
-        capture = reached or (k == last and goal.length - gd.along <= c.lookahead)
+        capture = reached or (k == last and active is None and goal.length - gd.along <= c.lookahead)
         if capture:
             capture_psi = self._capture_heading(goal, gd)
             dgx, dgy = goal.bx - x, goal.by - y
             speed_nom = self._capture_speed(gd.goal_distance, speed)
             bx, by = ((dgx / gd.goal_distance, dgy / gd.goal_distance) if gd.goal_distance > 0.0
                       else (math.cos(capture_psi), math.sin(capture_psi)))
-        else:
-            speed_nom = self._nominal_speed(k, x, y, gd, speed)
+        else:                             # on a resume leg the spray logic ramps the speed down before its end
+            speed_nom = p.cruise_speed if active is not None else self._nominal_speed(k, x, y, gd, speed)
             bx, by = math.cos(gd.psi), math.sin(gd.psi)
         forces = self._forces(x, y, h, vx, vy, (-bx, -by), gd.goal_distance)
         clearances = tuple(signed_clearance(ob, x, y, h) for ob in p.obstacles)

@@ -23,13 +23,25 @@ happens after a displacement on a swath:
   lead-in, the last unsprayed segment before j; j itself if there is none), passes every obstacle's
   ground footprint by at least ``skip_clearance`` (:func:`leg_clearance`), the guidance flies that
   direct leg (line of sight on the segment H_skip -> T, the commander's segment index held at r)
-  and follows the route from r on once H has passed T's perpendicular. Flown by the paper's fields
-  only (``obstacles`` given); the shipped commander's route layer plans its legs round the
-  obstacles at initialisation and the direct leg would be unplanned, so there the guidance still
-  flies the dry rest of the swath (design.md section 9);
-* ``breakpoint`` (2): reserved for flying back to the breakpoint; the loop refuses it
-  (:func:`validate_spray_logic`), see design.md section 9 (with a static obstacle the return
-  would meet the same obstacle again).
+  and follows the route from r on once H has passed T's perpendicular. The paper's fields fly the
+  leg themselves; the shipped commander's safety layer flies it as its nominal path and goes on
+  along its planned route from the planned segment nearest T (:func:`route_indices`,
+  :func:`nearest_planned_segment`); its reactive field and barriers stay on along the leg;
+* ``breakpoint`` (2): back to where spraying stopped (the AGR A22's and DJI's breakpoint resume).
+  The nozzle closes at along-track s_b when the helicopter leaves the line after spraying on it; the
+  helicopter flies its avoidance and, once it is back on the line and aligned at s_R, turns round
+  and flies the line backwards towards the breakpoint (the *return leg* R -> B', segment index held
+  at k), spraying while on the reversed line and aligned with it, as far as
+  B' = max(s_b, s_c), s_c the least s for which the stretch [s, s_R] of the line still passes every
+  obstacle's ground footprint by ``return_clearance`` (bisection on :func:`leg_clearance`), or until
+  the obstacle displaces it again; then it turns once more, flies the line forwards (round the
+  obstacle again, dry) and sprays again from s_open, the farthest point the return leg sprayed.
+  With a static obstacle on the line the breakpoint itself is not reached (the way back meets the
+  same obstacle): what the rule recovers is the stretch behind the obstacle that the projection
+  rule leaves dry while the helicopter converges back onto its line; with a displacement that has
+  no obstacle behind it (a turn's overshoot, a gust) B' = s_b and the whole gap is sprayed. No
+  return leg when s_R - B' < ``return_clearance`` (too short to be worth the turn round and the
+  convergence onto the reversed line): spraying resumes at s_R as by projection.
 
 Flow (the value of ``spray_cmd``, the fraction of the nozzle's nominal flow, the plant's
 ``spray_on``): ``flow_mode`` 0 constant, 1 while open; 1 proportional to ground speed,
@@ -46,8 +58,8 @@ constant-deceleration ramp of the shipped layer's corner speeds, design.md secti
 guidance's look-ahead is scheduled with the ground speed (:meth:`SprayLogic.lookahead`).
 
 The logic's state (segment index on the mission route, the segment abandoned (-1 if none),
-whether the nozzle was open on the current segment) is
-part of the commander's FMU state.
+whether the nozzle was open on the current segment, the skip's and the breakpoint return's
+legs) is part of the commander's FMU state.
 """
 from __future__ import annotations
 
@@ -82,12 +94,14 @@ class SprayLogicParams:
     lookahead_time: float = 0.0
     lookahead_min: float = 3.0
     skip_clearance: float = 25.0
+    return_clearance: float = 10.0
 
 
 # The real parameters' ranges (closed intervals), one table for the check and the FMU's descriptions.
 SPRAY_RANGES = {"line_tolerance": (0.05, 20.0), "heading_tolerance": (0.01, math.pi / 2),
                 "min_speed": (0.0, 15.0), "turn_speed": (0.2, 15.0), "turn_decel": (0.1, 10.0),
-                "lookahead_time": (0.0, 60.0), "lookahead_min": (0.5, 1e3), "skip_clearance": (0.0, 100.0)}
+                "lookahead_time": (0.0, 60.0), "lookahead_min": (0.5, 1e3), "skip_clearance": (0.0, 100.0),
+                "return_clearance": (0.0, 100.0)}
 
 
 def spray_range_text(name: str) -> str:
@@ -116,10 +130,6 @@ def validate_spray_logic(p: SprayLogicParams, n_segments: int, origin: str, pref
     if p.resume not in RESUME_CODES.values():
         raise ParameterError(origin, prefix + "resume", f"must be 0 (projection), 1 (next swath) or 2 "
                                                         f"(breakpoint), got {p.resume}")
-    if p.resume == RESUME_BREAKPOINT:
-        raise ParameterError(origin, prefix + "resume", "2 (breakpoint: fly back to where the nozzle closed) is "
-                                                        "not flown by this commander; use 0 (projection) or 1 "
-                                                        "(next swath), design.md section 9")
 
 
 def _point_segment(px: float, py: float, ax: float, ay: float, bx: float, by: float) -> float:
@@ -169,11 +179,34 @@ def leg_clearance(obstacles, ax: float, ay: float, bx: float, by: float) -> floa
     return best
 
 
+BP_NONE, BP_AWAY, BP_RETURN, BP_FORWARD = 0, 1, 2, 3   # breakpoint phases (module docstring)
+
+
+def route_indices(route, waypoints) -> tuple[int, ...]:
+    """Index in ``waypoints`` (a plan that passes through every route waypoint in order, detours
+    inserted between them) of each route waypoint: the first exact match at or after the last."""
+    out, j = [], 0
+    for x, y in route:
+        while j < len(waypoints) - 1 and math.hypot(waypoints[j][0] - x, waypoints[j][1] - y) > 1e-6:
+            j += 1
+        out.append(j)
+    return tuple(out)
+
+
+def nearest_planned_segment(segments, indices, r: int, tx: float, ty: float) -> int:
+    """The planned segment, among those of route segment r (``indices[r]`` to ``indices[r + 1]``), that
+    passes nearest T (the first of equals): where a resume leg ending at T joins the plan."""
+    lo = min(indices[r], len(segments) - 1)
+    hi = max(lo + 1, min(indices[r + 1] if r + 1 < len(indices) else len(segments), len(segments)))
+    return min(range(lo, hi), key=lambda j: _point_segment(tx, ty, segments[j].ax, segments[j].ay,
+                                                           segments[j].bx, segments[j].by))
+
+
 class SprayLogic:
     """The nozzle command of design.md section 9 (module docstring) for one route.
 
-    ``obstacles``: the obstacles the next-swath skip keeps its direct leg clear of; None: the
-    route is never skipped (the shipped commander, whose guidance flies its planned route)."""
+    ``obstacles``: the obstacles the resume legs (next-swath skip, breakpoint return) keep clear of;
+    None: the route is never skipped."""
 
     def __init__(self, route, cruise_speed: float, p: SprayLogicParams, obstacles=None):
         self.segments = make_segments(route)
@@ -200,13 +233,14 @@ class SprayLogic:
         line_tolerance, between its ends) and aligned with it: a commander that cuts a turn short
         (the shipped layer's acceptance circle, a line-of-sight corner) never reaches the turn's
         end. Never onto an unsprayed one: a closed headland loop starts where the transit after it
-        starts, along the same line."""
+        starts, along the same line. Held while a resume leg is flown."""
         p, segs = self.p, self.segments
-        if self.skip_leg(x, y) is not None:
-            return self.skip_to                       # flying the direct leg: held at the resume segment
+        active = self.active_leg(x, y)
+        if active is not None:
+            return active[1]                          # flying a resume leg: held at its segment
         k = advance_segment(segs, self.skip_to if self.skip_to >= 0 else self.segment, x, y)
         speed = math.hypot(vx, vy)
-        if speed == 0.0:
+        if speed == 0.0 or (self.bp_phase != BP_NONE and k == self.bp_k):
             return k
         track = math.atan2(vy, vx)
         for j in range(k + 1, min(len(segs), k + 1 + SNAP_WINDOW)):
@@ -222,13 +256,19 @@ class SprayLogic:
         v <= sqrt(turn_speed^2 + 2 turn_decel s), s the distance along it (out of the turn);
         before a corner over 30 deg, v <= sqrt(v_c^2 + 2 turn_decel d), d the distance left on the
         segment less what the helicopter flies in ``TURN_LAG`` at its speed (its speed lags the
-        command)."""
+        command). On a resume leg the same ramp before its end (a sharp turn follows) and, on the
+        breakpoint's return leg until the nozzle opens and on the way forwards after it until the
+        nozzle opens again, the ramp out of the turn round."""
         p = self.p
         speed = math.hypot(vx, vy)
-        leg = self.skip_leg(x, y)
-        if leg is not None:                           # the direct leg: slow down before its end (a sharp turn)
+        active = self.active_leg(x, y)
+        if active is not None:                        # a resume leg: slow down before its end (a sharp turn)
+            leg = active[0]
             s, _ = leg.along_cross(x, y)
-            return math.sqrt(p.turn_speed ** 2 + 2.0 * p.turn_decel * max(0.0, leg.length - s - TURN_LAG * speed))
+            limit = math.sqrt(p.turn_speed ** 2 + 2.0 * p.turn_decel * max(0.0, leg.length - s - TURN_LAG * speed))
+            if self.bp_phase == BP_RETURN and not self.bp_opened:
+                limit = min(limit, math.sqrt(p.turn_speed ** 2 + 2.0 * p.turn_decel * max(0.0, s)))
+            return limit
         k = self.current_segment(x, y, vx, vy)
         seg = self.segments[k]
         s, e = seg.along_cross(x, y)
@@ -238,6 +278,8 @@ class SprayLogic:
             limit = min(limit, p.turn_speed)                      # a turn
         elif not (self.sprayed and k == self.segment):            # not yet on the line after a turn:
             limit = min(limit, math.sqrt(p.turn_speed ** 2 + 2.0 * p.turn_decel * max(0.0, s)))   # speed up gently
+        if self.bp_phase == BP_FORWARD and k == self.bp_k:        # out of the turn round after the return leg
+            limit = min(limit, math.sqrt(p.turn_speed ** 2 + 2.0 * p.turn_decel * max(0.0, s - self.bp_turn)))
         return limit
 
     def lookahead(self, vx: float, vy: float, lookahead_max: float) -> float:
@@ -254,16 +296,27 @@ class SprayLogic:
     def reset(self) -> None:
         self.segment, self.abandoned, self.sprayed = 0, -1, False
         self.skip_to, self.skip_from = -1, (0.0, 0.0)
+        # breakpoint: phase, its segment, s_b, the return leg (R, B'), s_open, opened on it, s at the turn round
+        self.bp_phase, self.bp_k, self.bp_s = BP_NONE, -1, 0.0
+        self.bp_leg, self.bp_open, self.bp_opened, self.bp_turn = (0.0, 0.0, 0.0, 0.0), 0.0, False, 0.0
+
+    _BP_KEYS = ("bp_phase", "bp_k", "bp_s", "bp_leg", "bp_open", "bp_opened", "bp_turn")
 
     def get_state(self) -> dict:
-        return {"segment": self.segment, "abandoned": self.abandoned, "sprayed": self.sprayed,
-                "skip_to": self.skip_to, "skip_from": list(self.skip_from)}
+        state = {"segment": self.segment, "abandoned": self.abandoned, "sprayed": self.sprayed,
+                 "skip_to": self.skip_to, "skip_from": list(self.skip_from)}
+        state.update({key: list(v) if isinstance(v := getattr(self, key), tuple) else v for key in self._BP_KEYS})
+        return state
 
     def set_state(self, state) -> None:
         self.segment, self.abandoned = int(state["segment"]), int(state["abandoned"])
         self.sprayed = bool(state["sprayed"])
         self.skip_to = int(state.get("skip_to", -1))
         self.skip_from = tuple(float(v) for v in state.get("skip_from", (0.0, 0.0)))
+        self.bp_phase, self.bp_k = int(state.get("bp_phase", BP_NONE)), int(state.get("bp_k", -1))
+        self.bp_s, self.bp_open = float(state.get("bp_s", 0.0)), float(state.get("bp_open", 0.0))
+        self.bp_leg = tuple(float(v) for v in state.get("bp_leg", (0.0, 0.0, 0.0, 0.0)))
+        self.bp_opened, self.bp_turn = bool(state.get("bp_opened", False)), float(state.get("bp_turn", 0.0))
 
     def skip_leg(self, x: float, y: float) -> Segment | None:
         """The direct leg of a next-swath skip while the helicopter has not yet passed its end
@@ -275,6 +328,47 @@ class SprayLogic:
             return None
         leg = make_segments(((ax, ay), (seg.ax, seg.ay)))[0]
         return leg if leg.along_cross(x, y)[0] < leg.length else None
+
+    def return_leg(self) -> Segment | None:
+        """The breakpoint's return leg R -> B' while it is flown, else None."""
+        if self.bp_phase != BP_RETURN:
+            return None
+        ax, ay, bx, by = self.bp_leg
+        return make_segments(((ax, ay), (bx, by)))[0]
+
+    def active_leg(self, x: float, y: float) -> tuple[Segment, int] | None:
+        """The resume leg the guidance flies instead of the route and the route segment held
+        meanwhile: the next-swath skip's direct leg (held at r) or the breakpoint's return leg
+        (held at k); None: the route. The leg's end point is where the route is rejoined."""
+        leg = self.skip_leg(x, y)
+        if leg is not None:
+            return leg, self.skip_to
+        leg = self.return_leg()
+        return None if leg is None else (leg, self.bp_k)
+
+    def _point(self, k: int, s: float) -> tuple[float, float]:
+        seg = self.segments[k]
+        return seg.ax + s * seg.ux, seg.ay + s * seg.uy
+
+    def clear_start(self, k: int, s_b: float, s_r: float) -> float | None:
+        """B' = max(s_b, s_c) of the breakpoint rule: s_c the least s in [s_b, s_r] for which the
+        stretch [s, s_r] of segment k passes every footprint by ``return_clearance`` (the clearance of
+        a stretch falls as it grows: bisection to 1 cm); None when the point s_r itself does not."""
+        if not self.obstacles:
+            return s_b
+        rx, ry = self._point(k, s_r)
+
+        def clear(s):
+            return leg_clearance(self.obstacles, *self._point(k, s), rx, ry) >= self.p.return_clearance
+        if not clear(s_r):
+            return None
+        if clear(s_b):
+            return s_b
+        lo, hi = s_b, s_r                             # clear(hi), not clear(lo)
+        while hi - lo > 0.01:
+            mid = 0.5 * (lo + hi)
+            lo, hi = (lo, mid) if clear(mid) else (mid, hi)
+        return hi
 
     def _skip_now(self, k: int, x: float, y: float) -> bool:
         """Whether the abandoned segment k is left now: a next swath exists and the direct leg
@@ -291,16 +385,22 @@ class SprayLogic:
         k = self.current_segment(x, y, vx, vy)
         abandoned = self.abandoned
         nozzle = False
+        speed = math.hypot(vx, vy)
+        seg = self.segments[k]
+        s, e = seg.along_cross(x, y)
+        aligned = speed > 0.0 and abs(wrap_angle(math.atan2(vy, vx) - seg.bearing)) <= p.heading_tolerance
+        on_line = abs(e) <= p.line_tolerance and aligned
+        bp = {key: getattr(self, key) for key in self._BP_KEYS}
+        if bp["bp_phase"] != BP_NONE and k != bp["bp_k"]:
+            bp["bp_phase"] = BP_NONE                  # left the segment: what is left dry stays dry
         if not goal_reached and p.segment_spray[k] and abandoned != k:
-            seg = self.segments[k]
-            _, e = seg.along_cross(x, y)
-            speed = math.hypot(vx, vy)
-            aligned = speed > 0.0 and abs(wrap_angle(math.atan2(vy, vx) - seg.bearing)) <= p.heading_tolerance
-            nozzle = abs(e) <= p.line_tolerance and aligned
+            nozzle = on_line
             # A displacement after spraying on this segment: the next-swath rule leaves it dry.
             sprayed_here = self.sprayed and k == self.segment
             if not nozzle and p.resume == RESUME_NEXT_SWATH and abs(e) > p.line_tolerance and sprayed_here:
                 abandoned = k
+            if p.resume == RESUME_BREAKPOINT:
+                nozzle = self._breakpoint(bp, k, s, e, on_line, sprayed_here, x, y, vx, vy)
         if update:
             if self.skip_to >= 0 and self.skip_leg(x, y) is None:
                 self.skip_to = -1                     # the direct leg is flown: the route again from k
@@ -309,9 +409,49 @@ class SprayLogic:
                 self.skip_to, self.skip_from = self.resume_at[k], (x, y)
             self.sprayed = nozzle or (self.sprayed and k == self.segment)
             self.segment, self.abandoned = k, abandoned
+            for key, value in bp.items():
+                setattr(self, key, value)
         if not nozzle:
             return 0.0
         if p.flow_mode == FLOW_SPEED:
-            speed = math.hypot(vx, vy)
             return 0.0 if speed < p.min_speed else min(1.0, speed / self.cruise_speed)
         return 1.0
+
+    def _breakpoint(self, bp: dict, k: int, s: float, e: float, on_line: bool, sprayed_here: bool,
+                    x: float, y: float, vx: float, vy: float) -> bool:
+        """The nozzle under the breakpoint rule on the sprayed segment k; moves ``bp`` (the phase and
+        its data, module docstring) on."""
+        p, phase = self.p, bp["bp_phase"]
+        if phase == BP_NONE:
+            if not on_line and abs(e) > p.line_tolerance and sprayed_here:
+                bp.update(bp_phase=BP_AWAY, bp_k=k, bp_s=s)   # the breakpoint: where the nozzle closed
+                return False
+            return on_line
+        if phase == BP_AWAY:
+            if not on_line or s <= bp["bp_s"]:
+                return False
+            start = self.clear_start(k, bp["bp_s"], s)
+            if start is None or s - start < max(p.return_clearance, 2.0 * p.line_tolerance):
+                bp["bp_phase"] = BP_NONE                       # nothing to go back for: resume here
+                return True
+            bp.update(bp_phase=BP_RETURN, bp_leg=self._point(k, s) + self._point(k, start), bp_open=s,
+                      bp_opened=False)
+            return False
+        if phase == BP_RETURN:
+            ax, ay, bx, by = bp["bp_leg"]
+            leg = make_segments(((ax, ay), (bx, by)))[0]
+            sl, el = leg.along_cross(x, y)
+            speed = math.hypot(vx, vy)
+            aligned = speed > 0.0 and abs(wrap_angle(math.atan2(vy, vx) - leg.bearing)) <= p.heading_tolerance
+            nozzle = abs(el) <= p.line_tolerance and aligned and sl < leg.length
+            if nozzle and not bp["bp_opened"]:
+                bp.update(bp_opened=True, bp_open=s)           # the farthest point the return leg sprays
+            opened = bp["bp_opened"]
+            if sl >= leg.length or (opened and abs(el) > p.line_tolerance) or (not opened and sl > 0.5 * leg.length):
+                bp.update(bp_phase=BP_FORWARD, bp_turn=s)      # turn round: forwards, dry up to s_open
+                return False
+            return nozzle
+        nozzle = on_line and s >= bp["bp_open"]                # BP_FORWARD
+        if nozzle:
+            bp["bp_phase"] = BP_NONE
+        return nozzle

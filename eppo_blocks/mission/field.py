@@ -24,7 +24,7 @@ TOML, local metres (``models/field_example.toml``)::
     resume = "projection"                # after an avoidance: "projection", "next_swath" or "breakpoint"
     # optional, defaults in models/mission.toml: line_tolerance, heading_tolerance(_deg), min_speed,
     # turn_extension, turn_speed, turn_decel, lookahead, lookahead_time, lookahead_min, keep_line,
-    # skip_clearance
+    # skip_clearance, return_clearance
     [[obstacles]]                        # as in a scenario file
     name = "house"
     shape = "cuboid"
@@ -84,6 +84,9 @@ class OptionalSpraying:
                                   "blocked stretches only, 0 the shortest path per leg", min=0.0, max=1.0, integer=True)
     skip_clearance: float = param("m", "next swath: the direct leg to the next swath is flown once it clears every "
                                        "obstacle's footprint by this", min=0.0, max=100.0)
+    return_clearance: float = param("m", "breakpoint: the return leg ends where the line comes within this of an "
+                                         "obstacle's footprint, and is not flown if shorter than this",
+                                    min=0.0, max=100.0)
 
 
 @dataclass(frozen=True)

@@ -77,7 +77,8 @@ def mission_scenario(field: Field, route: CoverageRoute, method: str = "shipped"
                              heading_tolerance=s.heading_tolerance, min_speed=s.min_speed,
                              flow_mode=FLOW_CODES[s.flow_mode], resume=RESUME_CODES[s.resume],
                              turn_speed=s.turn_speed, turn_decel=s.turn_decel, lookahead_time=s.lookahead_time,
-                             lookahead_min=s.lookahead_min, skip_clearance=s.skip_clearance)
+                             lookahead_min=s.lookahead_min, skip_clearance=s.skip_clearance,
+                             return_clearance=s.return_clearance)
     try:
         return scenario.with_changes(spray_logic=logic)
     except ParameterError as exc:

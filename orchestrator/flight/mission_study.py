@@ -41,8 +41,8 @@ from eppo_blocks.scenario import Scenario
 MISSION_COLUMNS = ("finished", "job_time_s", "sprayed_percent", "missed_percent", "double_sprayed_percent",
                    "sprayed_area_m2", "missed_area_m2", "double_sprayed_area_m2", "chemical_used_L", "tank_empty")
 BOOL_COLUMNS = ("finished", "tank_empty")
-#: The resume rules a study may vary; breakpoint is refused by the commander (design.md section 9).
-RESUME_FACTOR_VALUES = ("projection", "next_swath")
+#: The resume rules a study may vary (design.md section 9).
+RESUME_FACTOR_VALUES = ("projection", "next_swath", "breakpoint")
 DEFAULT_RANGES = "mission_field_ranges"
 
 
@@ -73,8 +73,8 @@ def field_base(ref: str, origin: str, base_dir: Path) -> tuple[Scenario, Mission
 
 def check_resume(value: Any, origin: str, key: str) -> str:
     if value not in RESUME_FACTOR_VALUES:
-        raise ParameterError(origin, key, f"must be one of {', '.join(RESUME_FACTOR_VALUES)} (breakpoint is not "
-                                          f"flown, design.md section 9), got {value!r}")
+        raise ParameterError(origin, key, f"must be one of {', '.join(RESUME_FACTOR_VALUES)} "
+                                          f"(design.md section 9), got {value!r}")
     return value
 
 
