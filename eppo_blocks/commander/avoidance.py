@@ -141,7 +141,8 @@ class AvoidanceCommanderBlock:
             from eppo_blocks.commander.spray_logic import SprayLogic
             # its resume legs keep clear of the obstacles (flown by the paper's fields and the safety layer)
             self.spray_logic = SprayLogic(params.route, params.cruise_speed, params.spray_logic,
-                                          obstacles=params.obstacles)
+                                          obstacles=params.obstacles,
+                                          field_reach=0.0 if params.safety_layer else c.rho0)
         self.safety_layer = None
         if params.safety_layer:                       # design.md section 3b: the shipped commander's layer
             from eppo_blocks.commander.safety_layer import SafetyLayer

@@ -31,11 +31,15 @@ happens after a displacement on a swath:
   The nozzle closes at along-track s_b when the helicopter leaves the line after spraying on it; the
   helicopter flies its avoidance and, once it is back on the line and aligned at s_R, turns round
   and flies the line backwards towards the breakpoint (the *return leg* R -> B', segment index held
-  at k), spraying while on the reversed line and aligned with it, as far as
-  B' = max(s_b, s_c), s_c the least s for which the stretch [s, s_R] of the line still passes every
-  obstacle's ground footprint by ``return_clearance`` (bisection on :func:`leg_clearance`), or until
-  the obstacle displaces it again; then it turns once more, flies the line forwards (round the
-  obstacle again, dry) and sprays again from s_open, the farthest point the return leg sprayed.
+  at k), spraying while on the reversed line and aligned with it (off while displaced beyond the
+  tolerance, as by projection), as far as B' = max(s_b, s_c), s_c the least s for which the
+  stretch [s, s_R] of the line still passes every obstacle's ground footprint by the stand-off
+  (bisection on :func:`leg_clearance`): ``return_clearance`` for the shipped commander, and at
+  least the field's reach rho0 for the paper's fields (within it their field pushes the
+  helicopter off the reversed line at once), or until an avoidance takes it more than
+  2 line_tolerance off the reversed line, or, if the nozzle has not opened on it, half way; then it turns once more, flies the line forwards (round the obstacle again, dry) and
+  sprays again from s_open, the farthest point the return leg sprayed (the first it opened at;
+  s_R if it never opened).
   With a static obstacle on the line the breakpoint itself is not reached (the way back meets the
   same obstacle): what the rule recovers is the stretch behind the obstacle that the projection
   rule leaves dry while the helicopter converges back onto its line; with a displacement that has
@@ -206,10 +210,13 @@ class SprayLogic:
     """The nozzle command of design.md section 9 (module docstring) for one route.
 
     ``obstacles``: the obstacles the resume legs (next-swath skip, breakpoint return) keep clear of;
-    None: the route is never skipped."""
+    None: the route is never skipped. ``field_reach``: the repulsive field's reach beyond a safety
+    area (the paper's fields: rho0), which the breakpoint's return leg keeps out of as well (within
+    it the field pushes the helicopter off the reversed line at once); 0: ``return_clearance`` alone."""
 
-    def __init__(self, route, cruise_speed: float, p: SprayLogicParams, obstacles=None):
+    def __init__(self, route, cruise_speed: float, p: SprayLogicParams, obstacles=None, field_reach: float = 0.0):
         self.segments = make_segments(route)
+        self.return_standoff = max(p.return_clearance, field_reach)
         self.p = p
         self.cruise_speed = cruise_speed
         self.obstacles = None if obstacles is None else tuple(obstacles)
@@ -352,14 +359,14 @@ class SprayLogic:
 
     def clear_start(self, k: int, s_b: float, s_r: float) -> float | None:
         """B' = max(s_b, s_c) of the breakpoint rule: s_c the least s in [s_b, s_r] for which the
-        stretch [s, s_r] of segment k passes every footprint by ``return_clearance`` (the clearance of
+        stretch [s, s_r] of segment k passes every footprint by the stand-off (the clearance of
         a stretch falls as it grows: bisection to 1 cm); None when the point s_r itself does not."""
         if not self.obstacles:
             return s_b
         rx, ry = self._point(k, s_r)
 
         def clear(s):
-            return leg_clearance(self.obstacles, *self._point(k, s), rx, ry) >= self.p.return_clearance
+            return leg_clearance(self.obstacles, *self._point(k, s), rx, ry) >= self.return_standoff
         if not clear(s_r):
             return None
         if clear(s_b):
@@ -446,8 +453,8 @@ class SprayLogic:
             nozzle = abs(el) <= p.line_tolerance and aligned and sl < leg.length
             if nozzle and not bp["bp_opened"]:
                 bp.update(bp_opened=True, bp_open=s)           # the farthest point the return leg sprays
-            opened = bp["bp_opened"]
-            if sl >= leg.length or (opened and abs(el) > p.line_tolerance) or (not opened and sl > 0.5 * leg.length):
+            if (sl >= leg.length or abs(el) > 2.0 * p.line_tolerance
+                    or (not bp["bp_opened"] and sl > 0.5 * leg.length)):
                 bp.update(bp_phase=BP_FORWARD, bp_turn=s)      # turn round: forwards, dry up to s_open
                 return False
             return nozzle
