@@ -82,3 +82,57 @@ def test_next_swath_skips_the_dry_rest_of_the_swath_in_the_closed_loop():
     assert skip["flown_distance_m"] < stay["flown_distance_m"] - 20.0         # 808.9 m against 856.8 m
     assert abs(skip["sprayed_percent"] - stay["sprayed_percent"]) < 5.0       # the same swath left dry
     assert skip["min_clearance_m"] > 0.0
+
+
+def test_breakpoint_recovers_the_stretch_behind_the_obstacle_that_projection_leaves_dry():
+    # Five swaths east along a 150 m strip, a pole on the third swath's line (north 20 m, east 75 m,
+    # radius 1 m), flown by the shipped commander (its route detours round the pole close to the line).
+    # By projection the third swath is on again only where the helicopter is back on its line (measured
+    # 109 m east), the band behind the pole dry. By breakpoint the helicopter turns round there and
+    # sprays the line back towards the breakpoint as far as B' = 75 + 1 + return_clearance (10 m) = 86 m
+    # east. Hand figure: the band between B' and 109 m east, one swath wide: 8 m x 23 m = 184 m^2.
+    doc = {"name": "strip", "boundary": [[0, 0], [0, 150], [40, 150], [40, 0]], "payload": 10.0,
+           "spraying": {"swath_width": 8.0, "headland_width": 0.0, "height": 3.0, "speed": 4.0, "row_angle_deg": 90.0},
+           "obstacles": [{"name": "pole", "shape": "cylinder", "x": 20.0, "y": 75.0, "height": 10.0, "radius": 1.0}]}
+    field = field_from_mapping(doc, "<test>")
+    runs = {rule: fly_mission(field.with_changes(resume=rule), "shipped") for rule in ("projection", "breakpoint")}
+
+    def missed(m, y0, y1):
+        g = m.coverage.grid
+        cx, cy = g.centres()
+        band = g.sprayable & (cx > 16.0) & (cx < 24.0) & (cy > y0) & (cy < y1)
+        return float(band.sum()) * g.cell ** 2, float((band & (g.count == 0)).sum()) * g.cell ** 2
+
+    proj = runs["projection"].run.results
+    on_third = (np.abs(proj["Plant.x"] - 20.0) <= 1.0) & (proj["Commander.spray_cmd"] > 0.0) & (proj["Plant.y"] > 75.0)
+    assert 105.0 <= proj["Plant.y"][on_third].min() <= 113.0                 # projection: on again at ~109 m east
+    area, dry_proj = missed(runs["projection"], 86.0, 109.0)
+    _, dry_bp = missed(runs["breakpoint"], 86.0, 109.0)
+    assert area == pytest.approx(184.0)
+    assert dry_proj >= 0.9 * area                                             # measured 181.9 m^2
+    assert dry_bp <= 0.5 * area                                               # 63.6 m^2: 118 m^2 recovered
+    # within return_clearance of the pole both leave the line dry (the return leg stops at B')
+    near, near_proj = missed(runs["projection"], 76.0, 86.0)
+    assert near_proj >= 0.9 * near and missed(runs["breakpoint"], 76.0, 86.0)[1] >= 0.9 * near
+    a, b = runs["projection"].summary, runs["breakpoint"].summary
+    assert a["completed"] and b["completed"] and b["min_clearance_m"] > 0.0
+    assert b["missed_area_m2"] < a["missed_area_m2"] - 100.0                  # 299.9 against 439.6 m^2
+    assert a["job_time_s"] < b["job_time_s"] < a["job_time_s"] + 60.0         # the return costs 303.8 against 276.1 s
+
+
+def test_the_shipped_commander_skips_too():
+    # The strip of the next-swath test, flown by the shipped commander: its safety layer flies the
+    # direct leg to the next swath's lead-in (clear of the pole by skip_clearance) and rejoins its plan
+    # there, instead of flying the dry rest of its planned swath.
+    doc = {"name": "strip", "boundary": [[0, 0], [0, 150], [40, 150], [40, 0]], "payload": 10.0,
+           "spraying": {"swath_width": 8.0, "headland_width": 0.0, "height": 3.0, "speed": 4.0,
+                        "row_angle_deg": 90.0, "resume": "next_swath"},
+           "obstacles": [{"name": "pole", "shape": "cylinder", "x": 20.0, "y": 75.0, "height": 10.0, "radius": 1.0}]}
+    field = field_from_mapping(doc, "<test>")
+    skip = fly_mission(field.with_changes(skip_clearance=5.0), "shipped").summary
+    stay = fly_mission(field.with_changes(skip_clearance=100.0), "shipped").summary
+    assert skip["completed"] and stay["completed"]
+    assert skip["job_time_s"] < stay["job_time_s"] - 3.0                      # measured: 270.3 s against 276.1 s
+    assert skip["flown_distance_m"] < stay["flown_distance_m"] - 10.0         # 833.7 m against 852.2 m
+    assert abs(skip["sprayed_percent"] - stay["sprayed_percent"]) < 1.0       # the same rest left dry
+    assert skip["min_clearance_m"] > 0.0

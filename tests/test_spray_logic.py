@@ -9,8 +9,10 @@ import pytest
 from eppo_blocks.commander.avoidance import AvoidanceCommanderBlock
 from eppo_blocks.commander.params import from_flat, load_field_constants, to_flat, CommanderParams
 from eppo_blocks.commander.obstacles import Obstacle, SHAPE_CUBOID, SHAPE_CYLINDER
-from eppo_blocks.commander.spray_logic import (FLOW_SPEED, RESUME_BREAKPOINT, RESUME_NEXT_SWATH, SprayLogic,
-                                               SprayLogicParams, leg_clearance)
+from eppo_blocks.commander.guidance import make_segments
+from eppo_blocks.commander.spray_logic import (BP_AWAY, BP_FORWARD, BP_NONE, BP_RETURN, FLOW_SPEED, RESUME_BREAKPOINT,
+                                               RESUME_NEXT_SWATH, SprayLogic, SprayLogicParams, leg_clearance,
+                                               nearest_planned_segment, route_indices)
 from eppo_blocks.paramfile import ParameterError
 
 # A swath east along x = 0 (0 -> 100 m), a turn north (100 m east -> 8 m north), the next swath back west.
@@ -143,10 +145,13 @@ def test_commander_block_uses_the_logic_and_flat_parameters_round_trip():
     assert out["spray_cmd"] == 1.0 and "spray_logic" not in plain.get_state()
 
 
-def test_breakpoint_is_refused_with_the_parameter_named():
+def test_bad_resume_code_and_flag_count_are_refused_with_the_parameter_named():
     with pytest.raises(ParameterError) as info:
-        AvoidanceCommanderBlock(_params(SprayLogicParams(segment_spray=FLAGS, resume=RESUME_BREAKPOINT)))
+        AvoidanceCommanderBlock(_params(SprayLogicParams(segment_spray=FLAGS, resume=3)))
     assert info.value.key == "spray.resume"
+    with pytest.raises(ParameterError) as info:
+        AvoidanceCommanderBlock(_params(SprayLogicParams(segment_spray=FLAGS, return_clearance=-1.0)))
+    assert info.value.key == "spray.return_clearance"
     with pytest.raises(ParameterError) as info:
         AvoidanceCommanderBlock(_params(SprayLogicParams(segment_spray=FLAGS[:2])))
     assert info.value.key == "waypoint[i].spray"
@@ -239,6 +244,112 @@ def test_commander_flies_the_direct_leg_of_a_skip():
     assert block.get_state()["spray_logic"]["skip_to"] == 3
 
 
-def test_shipped_commander_does_not_skip():
+def test_shipped_commander_flies_the_direct_leg_of_a_skip_and_rejoins_its_plan():
     block = _block(layer=True)
-    assert block.spray_logic.obstacles is None
+    m = {"x": 0.0, "y": 40.0, "h": 3.0, "vx": 0.0, "vy": 5.0, "vh": 0.0, "psi": EAST}
+    block.step(m, 0.02)
+    block.step({**m, "x": -1.5, "y": 66.0}, 0.02)                    # displaced, the leg clear: the skip starts
+    assert block.spray_logic.skip_to == 3
+    out = block.step({**m, "x": -1.0, "y": 68.0}, 0.02)
+    plan = block.safety_layer.segments
+    # the layer's segment index: its planned segment that starts at T = (8, 104), the lead-in's start
+    assert (plan[out["segment"]].ax, plan[out["segment"]].ay) == (8.0, 104.0) and out["spray_cmd"] == 0.0
+    leg = block.spray_logic.skip_leg(-1.0, 68.0)
+    _, e = leg.along_cross(-1.0, 68.0)
+    gd = block.evaluate_detail({**m, "x": -1.0, "y": 68.0}, 0.02).guidance
+    assert gd.psi == pytest.approx(leg.bearing + math.atan(-e / block.guidance_lookahead(0.0, 5.0)))
+    # past T's perpendicular: the plan again, from that segment on
+    out = block.step({**m, "x": 8.5, "y": 105.0, "vx": 1.0, "vy": 0.0}, 0.02)
+    assert block.spray_logic.skip_to == -1 and (plan[out["segment"]].ax, plan[out["segment"]].ay) == (8.0, 104.0)
+
+
+def test_route_indices_and_the_planned_segment_nearest_a_point():
+    route = ((0.0, 0.0), (0.0, 100.0), (8.0, 100.0))
+    plan = ((0.0, 0.0), (0.0, 40.0), (5.0, 50.0), (0.0, 60.0), (0.0, 100.0), (8.0, 100.0))   # a detour on leg 0
+    assert route_indices(route, plan) == (0, 4, 5)
+    segs = make_segments(plan)
+    assert nearest_planned_segment(segs, (0, 4, 5), 0, 0.0, 30.0) == 0       # before the detour
+    assert nearest_planned_segment(segs, (0, 4, 5), 0, 0.0, 80.0) == 3       # after it
+    assert nearest_planned_segment(segs, (0, 4, 5), 0, 4.0, 48.0) == 1       # on its first side
+    assert nearest_planned_segment(segs, (0, 4, 5), 0, 4.0, 51.0) == 2       # 0.45 m from the second, 1.41 m from the first
+    assert nearest_planned_segment(segs, (0, 4, 5), 0, 5.0, 50.0) == 1       # the shared corner: the first of equals
+    assert nearest_planned_segment(segs, (0, 4, 5), 1, 8.0, 100.0) == 4
+
+
+# The breakpoint rule (design.md section 9) on ROUTE's first swath (east along x = 0) with a pole on
+# the line at 50 m east (radius 1 m): with return_clearance 10 m the return leg may come back to
+# B' = 50 + 1 + 10 = 61 m; turn_speed 1.5 m/s, turn_decel 1 m/s^2 (the defaults), TURN_LAG 1.5 s.
+POLE_ON_LINE = Obstacle(SHAPE_CYLINDER, x=0.0, y=50.0, height=10.0, radius=1.0)
+
+
+def _bp(obstacles=(POLE_ON_LINE,), field_reach=0.0, resume=RESUME_BREAKPOINT):
+    return SprayLogic(ROUTE, 4.0, SprayLogicParams(segment_spray=FLAGS, resume=resume, return_clearance=10.0),
+                      obstacles=obstacles, field_reach=field_reach)
+
+
+def test_breakpoint_flies_back_towards_where_spraying_stopped_and_resumes_where_the_return_sprayed():
+    s = _bp()
+    assert s.command(0.0, 10.0, 0.0, 4.0, False) == 1.0
+    assert s.command(1.5, 40.0, 0.0, 4.0, False) == 0.0                  # displaced: the breakpoint s_b = 40
+    assert s.bp_phase == BP_AWAY and s.bp_s == 40.0
+    assert s.command(2.5, 60.0, 0.0, 4.0, False) == 0.0                  # round the pole
+    assert s.command(0.5, 80.0, 0.0, 4.0, False) == 0.0                  # back on the line at s_R = 80: turn round
+    assert s.bp_phase == BP_RETURN
+    ax, ay, bx, by = s.bp_leg
+    assert (ax, ay, bx) == (0.0, 80.0, 0.0) and by == pytest.approx(61.0, abs=0.01)
+    leg, held = s.active_leg(0.0, 81.0)
+    assert held == 0 and s.current_segment(0.0, 81.0, 0.0, 4.0) == 0
+    # the turn round at turn_speed (the leg's start ramp), later the ramp before its end
+    assert s.speed_limit(0.0, 81.0, 0.0, 4.0) == pytest.approx(1.5)
+    assert s.command(0.3, 78.0, 0.0, -2.0, False) == 1.0                 # on the reversed line, flying west
+    assert s.bp_open == pytest.approx(78.0)
+    assert s.speed_limit(0.3, 70.0, 0.0, -4.0) == pytest.approx(math.sqrt(1.5 ** 2 + 2.0 * (19.0 - 10.0 - 6.0)), abs=0.02)
+    assert s.command(0.2, 70.0, 0.0, -4.0, False) == 1.0
+    assert s.command(2.5, 66.0, 0.0, -4.0, False) == 0.0                 # pushed 2.5 m off (> 2 x 1 m): turn round
+    assert s.bp_phase == BP_FORWARD and s.bp_turn == pytest.approx(66.0)
+    assert s.speed_limit(0.0, 66.0, 0.0, 1.0) == pytest.approx(1.5)      # out of the second turn round gently
+    assert s.command(0.0, 72.0, 0.0, 4.0, False) == 0.0                  # forwards over what the return sprayed
+    assert s.command(0.0, 78.5, 0.0, 4.0, False) == 1.0 and s.bp_phase == BP_NONE
+    # the same track by projection: on again at s_R = 80, and [66, 78] stays dry
+    p = _bp(resume=0)
+    for x, y, vx, vy in ((0.0, 10.0, 0.0, 4.0), (1.5, 40.0, 0.0, 4.0), (2.5, 60.0, 0.0, 4.0)):
+        p.command(x, y, vx, vy, False)
+    assert p.command(0.5, 80.0, 0.0, 4.0, False) == 1.0 and p.active_leg(0.0, 81.0) is None
+
+
+def test_breakpoint_without_an_obstacle_goes_back_to_the_breakpoint_itself():
+    s = _bp(obstacles=())
+    s.command(0.0, 10.0, 0.0, 4.0, False)
+    s.command(1.5, 40.0, 0.0, 4.0, False)                                 # an overshoot, a gust
+    s.command(0.5, 80.0, 0.0, 4.0, False)
+    assert s.bp_phase == BP_RETURN and s.bp_leg == (0.0, 80.0, 0.0, 40.0)
+    t = _bp(obstacles=())                                                  # a gap shorter than return_clearance
+    t.command(0.0, 10.0, 0.0, 4.0, False)
+    t.command(1.5, 40.0, 0.0, 4.0, False)
+    assert t.command(0.5, 49.0, 0.0, 4.0, False) == 1.0 and t.bp_phase == BP_NONE
+
+
+def test_breakpoint_return_keeps_out_of_the_fields_reach_and_ends_with_the_segment():
+    s = _bp(field_reach=40.0)                # the point s_R = 80 is 29 m from the pole's footprint: no return
+    s.command(0.0, 10.0, 0.0, 4.0, False)
+    s.command(1.5, 40.0, 0.0, 4.0, False)
+    assert s.command(0.5, 80.0, 0.0, 4.0, False) == 1.0 and s.bp_phase == BP_NONE
+    t = _bp(field_reach=20.0)                # clear by 20 m from 50 + 1 + 20 = 71 m on: a 9 m leg, too short
+    t.command(0.0, 10.0, 0.0, 4.0, False)
+    t.command(1.5, 40.0, 0.0, 4.0, False)
+    assert t.command(0.5, 80.0, 0.0, 4.0, False) == 1.0
+    u = _bp()
+    u.command(0.0, 10.0, 0.0, 4.0, False)
+    u.command(1.5, 96.0, 0.0, 4.0, False)                                 # displaced near the swath's end
+    assert u.command(4.0, 100.5, 4.0, 0.0, False) == 0.0                  # on the turn: the breakpoint is dropped
+    assert u.bp_phase == BP_NONE and u.segment == 1
+
+
+def test_breakpoint_state_round_trips_mid_return():
+    s = _bp()
+    for x, y, vx, vy in ((0.0, 10.0, 0.0, 4.0), (1.5, 40.0, 0.0, 4.0), (0.5, 80.0, 0.0, 4.0), (0.3, 78.0, 0.0, -2.0)):
+        s.command(x, y, vx, vy, False)
+    t = _bp()
+    t.set_state(s.get_state())
+    assert t.get_state() == s.get_state()
+    assert t.command(0.2, 70.0, 0.0, -4.0, False) == s.command(0.2, 70.0, 0.0, -4.0, False) == 1.0
