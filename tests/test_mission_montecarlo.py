@@ -9,6 +9,7 @@ import pytest
 
 from eppo_blocks.mission.planner import inner_area
 from eppo_blocks.mission.field import obstacle_footprints
+from eppo_blocks.paramfile import ParameterError
 from orchestrator.studies.mission.montecarlo import load_ranges, paired_ratio, random_field, run_study, study_stats
 
 
@@ -83,3 +84,23 @@ def test_unfinished_missions_are_censored_at_the_stop_time_and_counted():
     assert (f["both"], f["improved_only"], f["traditional_only"], f["neither"]) == (1, 1, 1, 1)
     assert f["sign_test_p"] == pytest.approx(1.0)                            # 1 against 1 discordant pair
     assert st["missed_area_ratio"]["n"] == 4
+
+
+@pytest.mark.parametrize("key, value, named, words", [
+    ("pole_radius", 20.0, "pole_radius", "10"),              # above its range [0.1, 10]
+    ("area_min", None, "area_min", "above area_max"),        # min above max: area_max + 1
+    ("tree_width", "wide", "tree_width", ""),
+])
+def test_field_range_errors_name_the_file_and_the_key(tmp_path, key, value, named, words):
+    import re
+    text = open(load_ranges.__globals__["model_path"]("mission_field_ranges")).read()
+    if key == "area_min":
+        value = load_ranges().area_max + 1.0
+    literal = f'"{value}"' if isinstance(value, str) else repr(value)
+    text, n = re.subn(rf"^{key} *= {{ value = [0-9.e+]+", f"{key} = {{ value = {literal}", text, flags=re.M)
+    assert n == 1
+    bad = tmp_path / "bad_ranges.toml"
+    bad.write_text(text)
+    with pytest.raises(ParameterError) as info:
+        load_ranges(bad)
+    assert info.value.origin == str(bad) and info.value.key == named and words in str(info.value)
