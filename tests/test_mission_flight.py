@@ -65,22 +65,33 @@ def test_the_fmus_fly_the_same_mission_as_the_blocks_engine(flown):
     assert a["Commander.spray_cmd"].max() == 1.0 and a["Commander.spray_cmd"].min() == 0.0
 
 
-def test_next_swath_skips_the_dry_rest_of_the_swath_in_the_closed_loop():
-    # Five swaths east along a 150 m strip, a pole on the third swath's line (north 20 m, east 75 m): the
-    # improved field pushes the helicopter off that swath. Under the next-swath rule the route skips to
-    # the next swath's lead-in once the direct leg clears the pole by skip_clearance; with a clearance
-    # it never reaches (100 m) the guidance flies the dry rest of the swath as before.
+def strip_with_pole(resume: str):
+    """Five swaths east along a 150 m x 40 m strip (8 m swaths, no headland), a pole (radius 1 m) on the
+    third swath's line at north 20 m, east 75 m."""
     doc = {"name": "strip", "boundary": [[0, 0], [0, 150], [40, 150], [40, 0]], "payload": 10.0,
            "spraying": {"swath_width": 8.0, "headland_width": 0.0, "height": 3.0, "speed": 4.0,
-                        "row_angle_deg": 90.0, "resume": "next_swath"},
+                        "row_angle_deg": 90.0, "resume": resume},
            "obstacles": [{"name": "pole", "shape": "cylinder", "x": 20.0, "y": 75.0, "height": 10.0, "radius": 1.0}]}
-    field = field_from_mapping(doc, "<test>")
-    skip = fly_mission(field.with_changes(skip_clearance=5.0), "improved").summary
-    stay = fly_mission(field.with_changes(skip_clearance=100.0), "improved").summary
+    return field_from_mapping(doc, "<test>")
+
+
+@pytest.mark.parametrize("method, saved_s, saved_m, same_percent", [
+    ("improved", 10.0, 20.0, 5.0),        # measured: 249.4 s against 274.2 s, 808.9 m against 856.8 m
+    ("shipped", 3.0, 10.0, 1.0),          # 270.3 s against 276.1 s, 833.7 m against 852.2 m
+])
+def test_next_swath_skips_the_dry_rest_of_the_swath_in_the_closed_loop(method, saved_s, saved_m, same_percent):
+    # Five swaths east along a 150 m strip, a pole on the third swath's line (north 20 m, east 75 m): the
+    # avoidance takes the helicopter off that swath. Under the next-swath rule the route skips to the
+    # next swath's lead-in once the direct leg clears the pole by skip_clearance (the paper's fields fly
+    # the leg themselves, the shipped commander's safety layer flies it and rejoins its plan); with a
+    # clearance it never reaches (100 m) the guidance flies the dry rest of the swath as before.
+    field = strip_with_pole("next_swath")
+    skip = fly_mission(field.with_changes(skip_clearance=5.0), method).summary
+    stay = fly_mission(field.with_changes(skip_clearance=100.0), method).summary
     assert skip["completed"] and stay["completed"]
-    assert skip["job_time_s"] < stay["job_time_s"] - 10.0                     # measured: 249.4 s against 274.2 s
-    assert skip["flown_distance_m"] < stay["flown_distance_m"] - 20.0         # 808.9 m against 856.8 m
-    assert abs(skip["sprayed_percent"] - stay["sprayed_percent"]) < 5.0       # the same swath left dry
+    assert skip["job_time_s"] < stay["job_time_s"] - saved_s
+    assert skip["flown_distance_m"] < stay["flown_distance_m"] - saved_m
+    assert abs(skip["sprayed_percent"] - stay["sprayed_percent"]) < same_percent     # the same swath left dry
     assert skip["min_clearance_m"] > 0.0
 
 
@@ -91,11 +102,7 @@ def test_breakpoint_recovers_the_stretch_behind_the_obstacle_that_projection_lea
     # 109 m east), the band behind the pole dry. By breakpoint the helicopter turns round there and
     # sprays the line back towards the breakpoint as far as B' = 75 + 1 + return_clearance (10 m) = 86 m
     # east. Hand figure: the band between B' and 109 m east, one swath wide: 8 m x 23 m = 184 m^2.
-    doc = {"name": "strip", "boundary": [[0, 0], [0, 150], [40, 150], [40, 0]], "payload": 10.0,
-           "spraying": {"swath_width": 8.0, "headland_width": 0.0, "height": 3.0, "speed": 4.0, "row_angle_deg": 90.0},
-           "obstacles": [{"name": "pole", "shape": "cylinder", "x": 20.0, "y": 75.0, "height": 10.0, "radius": 1.0}]}
-    field = field_from_mapping(doc, "<test>")
-    runs = {rule: fly_mission(field.with_changes(resume=rule), "shipped") for rule in ("projection", "breakpoint")}
+    runs = {rule: fly_mission(strip_with_pole(rule), "shipped") for rule in ("projection", "breakpoint")}
 
     def missed(m, y0, y1):
         g = m.coverage.grid
@@ -119,20 +126,3 @@ def test_breakpoint_recovers_the_stretch_behind_the_obstacle_that_projection_lea
     assert b["missed_area_m2"] < a["missed_area_m2"] - 100.0                  # 299.9 against 439.6 m^2
     assert a["job_time_s"] < b["job_time_s"] < a["job_time_s"] + 60.0         # the return costs 303.8 against 276.1 s
 
-
-def test_the_shipped_commander_skips_too():
-    # The strip of the next-swath test, flown by the shipped commander: its safety layer flies the
-    # direct leg to the next swath's lead-in (clear of the pole by skip_clearance) and rejoins its plan
-    # there, instead of flying the dry rest of its planned swath.
-    doc = {"name": "strip", "boundary": [[0, 0], [0, 150], [40, 150], [40, 0]], "payload": 10.0,
-           "spraying": {"swath_width": 8.0, "headland_width": 0.0, "height": 3.0, "speed": 4.0,
-                        "row_angle_deg": 90.0, "resume": "next_swath"},
-           "obstacles": [{"name": "pole", "shape": "cylinder", "x": 20.0, "y": 75.0, "height": 10.0, "radius": 1.0}]}
-    field = field_from_mapping(doc, "<test>")
-    skip = fly_mission(field.with_changes(skip_clearance=5.0), "shipped").summary
-    stay = fly_mission(field.with_changes(skip_clearance=100.0), "shipped").summary
-    assert skip["completed"] and stay["completed"]
-    assert skip["job_time_s"] < stay["job_time_s"] - 3.0                      # measured: 270.3 s against 276.1 s
-    assert skip["flown_distance_m"] < stay["flown_distance_m"] - 10.0         # 833.7 m against 852.2 m
-    assert abs(skip["sprayed_percent"] - stay["sprayed_percent"]) < 1.0       # the same rest left dry
-    assert skip["min_clearance_m"] > 0.0

@@ -353,3 +353,15 @@ def test_breakpoint_state_round_trips_mid_return():
     t.set_state(s.get_state())
     assert t.get_state() == s.get_state()
     assert t.command(0.2, 70.0, 0.0, -4.0, False) == s.command(0.2, 70.0, 0.0, -4.0, False) == 1.0
+
+
+def test_breakpoint_away_from_the_line_still_finds_the_next_swath():
+    # The helicopter leaves the swath near its end (a corner cut short, an avoidance at the end) and
+    # never passes the end's perpendicular: the snap onto the next sprayed line still moves it on
+    # (measured on the example field: without it the shipped commander's logic stayed on a headland
+    # side for the rest of the mission and sprayed 14.6 %).
+    s = _bp(obstacles=())
+    s.command(0.0, 90.0, 0.0, 4.0, False)
+    assert s.command(1.5, 95.0, 1.0, 4.0, False) == 0.0 and s.bp_phase == BP_AWAY
+    assert s.command(8.0, 99.0, 0.0, -4.0, False) == 1.0                  # on the next swath, flying west
+    assert s.segment == 2 and s.bp_phase == BP_NONE

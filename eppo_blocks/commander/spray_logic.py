@@ -247,7 +247,7 @@ class SprayLogic:
             return active[1]                          # flying a resume leg: held at its segment
         k = advance_segment(segs, self.skip_to if self.skip_to >= 0 else self.segment, x, y)
         speed = math.hypot(vx, vy)
-        if speed == 0.0 or (self.bp_phase != BP_NONE and k == self.bp_k):
+        if speed == 0.0:
             return k
         track = math.atan2(vy, vx)
         for j in range(k + 1, min(len(segs), k + 1 + SNAP_WINDOW)):
