@@ -11,7 +11,10 @@ paper: $(STAMP)
 	$(BIN)/eppo build
 	$(BIN)/eppo paper --out $(OUT)/paper
 
+# Build first, so that the session's own flights run the compiled kernels users fly after `eppo build`
+# (the kernels are imported when the tests are collected, before any fixture could build them).
 test: $(STAMP)
+	$(BIN)/eppo build
 	$(BIN)/python -m pytest
 
 fmus: $(STAMP)
