@@ -6,7 +6,6 @@ same FMUs). The only changes to a block: the stop time (``STOP = 380.0`` -> 10.0
 of the built FMUs."""
 from __future__ import annotations
 
-import os
 import re
 import shlex
 import subprocess
@@ -16,30 +15,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-README = Path(__file__).resolve().parent.parent / "README.md"
-SECTION, SUBSECTION = "## Using the FMUs in other tools", "\n### FMI 3.0 editions\n"
+from readme_recipes import final_position, host_env, section_blocks
+
 STOP = 10.0
 
 
 def blocks(language: str) -> list[str]:
-    text = README.read_text()
-    body = text.split(SECTION, 1)[1].split("\n## ", 1)[0]
-    assert SUBSECTION in body, "the README's FMI 3.0 subsection is missing"
-    return re.findall(rf"```{language}\n(.*?)```", body.split(SUBSECTION, 1)[1], flags=re.S)
-
-
-def host_env() -> dict[str, str]:
-    env = dict(os.environ)
-    env["PATH"] = os.pathsep.join([str(Path(sys.executable).parent), env.get("PATH", "")])
-    for name in ("LD_PRELOAD", "PYTHONPATH"):
-        env.pop(name, None)
-    return env
-
-
-def final_position(stdout: str) -> list[float]:
-    lines = [line for line in stdout.splitlines() if line.startswith("Plant x, y, h:")]
-    assert lines, stdout[-500:]
-    return [float(v) for v in re.findall(r"[-+0-9.eE]+", lines[-1].split(":", 1)[1])]
+    return section_blocks(language, fmi3=True)
 
 
 @pytest.fixture(scope="module")

@@ -12,33 +12,20 @@ the 6 decimals of the ecos tool's CSV.
 from __future__ import annotations
 
 import csv
-import os
 import re
 import shutil
 import subprocess
 import sys
 import zipfile
-from pathlib import Path
 
 import pytest
 
 from orchestrator import interop
 from orchestrator.cli import main
 
+from readme_recipes import final_position, host_env, section_blocks
 from test_interop import engine
 from test_interop_paper import STOP, exported, ours, shortened_scenario  # noqa: F401  (module fixtures)
-
-README = Path(__file__).resolve().parent.parent / "README.md"
-SECTION = "## Using the FMUs in other tools"
-FMI3_SUBSECTION = "\n### FMI 3.0 editions\n"          # its recipes: tests/test_fmi3_readme.py
-
-
-def section_blocks(language: str) -> list[str]:
-    text = README.read_text()
-    assert SECTION in text, f"README.md has no section {SECTION!r}"
-    body = text.split(SECTION, 1)[1].split("\n## ", 1)[0].split(FMI3_SUBSECTION, 1)[0]
-    return re.findall(rf"```{language}\n(.*?)```", body, flags=re.S)
-
 
 def python_recipe(marker: str) -> str:
     blocks = [b for b in section_blocks("python") if marker in b]
@@ -55,21 +42,6 @@ def workdir(exported, tmp_path_factory):
     (folder / "out").mkdir()
     shutil.copy(exported[0], folder / "out" / "paper.ssp")
     return folder
-
-
-def host_env() -> dict[str, str]:
-    """This venv's `eppo` and `python` first on PATH, as after `. .venv/bin/activate`."""
-    env = dict(os.environ)
-    env["PATH"] = os.pathsep.join([str(Path(sys.executable).parent), env.get("PATH", "")])
-    for name in ("LD_PRELOAD", "PYTHONPATH"):
-        env.pop(name, None)
-    return env
-
-
-def final_position(stdout: str) -> list[float]:
-    lines = [line for line in stdout.splitlines() if line.startswith("Plant x, y, h:")]
-    assert lines, stdout[-500:]
-    return [float(v) for v in re.findall(r"[-+0-9.eE]+", lines[-1].split(":", 1)[1])]
 
 
 def expected_position(ours, name: str) -> list[float]:       # noqa: F811
