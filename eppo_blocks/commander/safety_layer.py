@@ -144,7 +144,10 @@ class SafetyLayer:
         else:                             # on a resume leg the spray logic ramps the speed down before its end
             speed_nom = p.cruise_speed if active is not None else self._nominal_speed(k, x, y, gd, speed)
             bx, by = math.cos(gd.psi), math.sin(gd.psi)
-        forces = self._forces(x, y, h, vx, vy, (-bx, -by), gd.goal_distance)
+        # Horizontal distance from each obstacle's axis, once per step: the field's and the barriers'
+        # reach tests read it (each was computing it again).
+        centre = tuple(math.hypot(x - ob.x, y - ob.y) for ob in p.obstacles)
+        forces = self._forces(x, y, h, vx, vy, (-bx, -by), gd.goal_distance, centre)
         clearances = tuple(signed_clearance(ob, x, y, h) for ob in p.obstacles)
         fx = sum(f.fx for f in forces)
         fy = sum(f.fy for f in forces)
@@ -156,7 +159,7 @@ class SafetyLayer:
         if norm > speed_nom:
             ux, uy = (ux * speed_nom / norm, uy * speed_nom / norm) if speed_nom > 0.0 else (0.0, 0.0)
         dist = self.disturbance(state.observer, vx, vy, dt)
-        constraints = self.constraints(x, y, h, vx, vy, vh, dist)
+        constraints = self.constraints(x, y, h, vx, vy, vh, dist, centre)
         ux_nom, uy_nom = ux, uy
         ux, uy, _ = filter_velocity(ux, uy, constraints)
         speed_u = math.hypot(ux, uy)
@@ -301,14 +304,18 @@ class SafetyLayer:
                 remaining / s.approach_time)
         return max(v, s.min_speed)
 
-    def _forces(self, x, y, h, vx, vy, fallback, goal_distance):
-        """[S2] the improved (or traditional) field with the layer's reach and goal-aware scaling."""
+    def _forces(self, x, y, h, vx, vy, fallback, goal_distance, centre=None):
+        """[S2] the improved (or traditional) field with the layer's reach and goal-aware scaling;
+        ``centre``: each obstacle's horizontal distance from H (computed here if not given)."""
         block, c, s = self.block, self.block.params.field, self.s
         scale = min(1.0, goal_distance / s.goal_distance_scale) ** 2
+        obstacles = block.params.obstacles
+        if centre is None:
+            centre = tuple(math.hypot(x - ob.x, y - ob.y) for ob in obstacles)
         out = []
-        for ob, cls, bound in zip(block.params.obstacles, block.classes, self.field_bounds):
+        for ob, cls, bound, r in zip(obstacles, block.classes, self.field_bounds, centre):
             reach = min(c.rho0, s.reactive_reach) if cls == CLASS_TALL else c.rho0
-            if math.hypot(x - ob.x, y - ob.y) - bound > reach:      # beyond its reach whatever the shape
+            if r - bound > reach:                                    # beyond its reach whatever the shape
                 out.append(NO_FORCE)
                 continue
             if block.params.method == 0:
@@ -345,16 +352,19 @@ class SafetyLayer:
         k = dt / (T + dt)
         return (dx0 + k * (rx - dx0), dy0 + k * (ry - dy0))
 
-    def constraints(self, x, y, h, vx, vy, vh, dist=(0.0, 0.0)):
+    def constraints(self, x, y, h, vx, vy, vh, dist=(0.0, 0.0), centre=None):
         """The barrier half-planes of the obstacles whose barrier can bind (module docstring), with the
-        disturbance estimate's push towards each area added (design.md section 3c: robust barrier)."""
+        disturbance estimate's push towards each area added (design.md section 3c: robust barrier).
+        ``centre``: each obstacle's horizontal distance from H (computed here if not given)."""
         p, s = self.block.params, self.s
+        if centre is None:
+            centre = tuple(math.hypot(x - ob.x, y - ob.y) for ob in p.obstacles)
         speed = math.sqrt(vx * vx + vy * vy + vh * vh)
         push = s.tau_lag * math.hypot(dist[0], dist[1])
         u_cap = p.cruise_speed
         out = []
-        for ob, bound, margin in zip(p.obstacles, self.bounds, self.margins):
-            lower = math.hypot(x - ob.x, y - ob.y) - bound
+        for ob, bound, margin, r in zip(p.obstacles, self.bounds, self.margins, centre):
+            lower = r - bound
             # b_i <= -alpha (c - margin - tau |v|) + |vh| + tau |d| <= -u_cap: no |u| <= u_cap can violate it.
             if s.alpha * (lower - margin - s.tau_lag * speed) - abs(vh) - push >= u_cap:
                 continue
