@@ -167,9 +167,9 @@ class SafetyLayer:
         # [S4] rate limit; without a step length (evaluation at initialisation) the command holds.
         # The rate also scales with |u| / turn_speed: a near-zero filtered velocity (a force that
         # cancels the guidance, a barrier that stops the helicopter) hardly turns the nose; turning in
-        # hover is also what upsets the hover most in wind. The capture's line of sight scales alike (near
-        # the goal a turn in hover turns the velocity loop's body-frame wind compensation and the
-        # helicopter drifts off); only the unstall's turn to a goal abeam, at rest, has the full rate.
+        # hover is also what upsets the hover most in wind. The capture's line of sight scales alike (a turn
+        # in hover re-trims the tail rotor and the airframe-fixed part of the velocity loop's trim, which
+        # drifts the helicopter off); only the unstall's turn to a goal abeam, at rest, has the full rate.
         rate = (min(s.yaw_rate_max, s.lateral_accel / max(speed, s.min_speed))
                 * min(1.0, max(speed_u, s.turn_speed if unstalling else 0.0) / s.turn_speed) * (dt or 0.0))
         turn = max(-rate, min(rate, wrap_angle(target - psi_prev)))

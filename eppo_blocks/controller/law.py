@@ -14,7 +14,7 @@ Controller state ``xc`` (:data:`XC_NAMES`)::
 
     [phi_d, phi_d', theta_d, theta_d', psi_d, psi_d', z_d, vh_d,     reference filters (outer_loop)
      xi_phi, xi_theta, xi_psi, xi_z,                                 integrals of delta1 (step 1)
-     eta_f, eta_r,                                                   velocity-error integrals (outer loop)
+     eta_x, eta_y,                                                   velocity-error integrals, earth frame (outer loop)
      Ixx_hat, Iyy_hat, Izz_hat, Ixz_hat, m_hat]                      estimates Lambda_hat (step 2)
 
 Inputs ``uc`` (:data:`UC_NAMES`): psi_cmd (rad, wrapped), vh_cmd (m/s, up), speed_cmd (m/s),
@@ -46,12 +46,13 @@ from eppo_blocks.inputs import checked_inputs
 from eppo_blocks.controller.backstepping import BacksteppingTerms, adaptation_rate_values, backstepping_values
 from eppo_blocks.controller.params import ControllerParams
 from eppo_blocks.frames import wrap_angle
-from eppo_blocks.controller.outer_loop import (heading_filter_acceleration, heading_frame_velocity_error,
-                         second_order_filter_acceleration, tilt_demands, vertical_filter_acceleration)
+from eppo_blocks.controller.outer_loop import (earth_to_heading, heading_filter_acceleration, heading_frame_velocity_error,
+                         heading_to_earth, second_order_filter_acceleration, tilt_demands,
+                         vertical_filter_acceleration)
 from eppo_blocks.controller.rotor_inversion import RotorCommands, body_velocity, inversion_rates, rotor_commands
 
 XC_NAMES = ("phi_d", "phi_d_rate", "theta_d", "theta_d_rate", "psi_d", "psi_d_rate", "z_d", "vh_d",
-            "xi_phi", "xi_theta", "xi_psi", "xi_z", "eta_f", "eta_r",
+            "xi_phi", "xi_theta", "xi_psi", "xi_z", "eta_x", "eta_y",
             "Ixx_hat", "Iyy_hat", "Izz_hat", "Ixz_hat", "m_hat")
 UC_NAMES = ("psi_cmd", "vh_cmd", "speed_cmd", "spray_on",
             "x", "y", "h", "vx", "vy", "vh", "phi", "theta", "psi", "p", "q", "r")
@@ -133,14 +134,16 @@ def _law(xc: list[float], uc: list[float], cp: ControllerParams, adapt: bool):
     c = _law_constants(cp)
     g, n = cp.gains, cp.nominal
     (phi_d, phi_d_rate, theta_d, theta_d_rate, psi_d, psi_d_rate, z_d, vh_d,
-     xi_phi, xi_theta, xi_psi, xi_z, eta_f, eta_r) = xc[:14]
+     xi_phi, xi_theta, xi_psi, xi_z, eta_x, eta_y) = xc[:14]
     lam_hat = xc[14:19]
     m_hat = lam_hat[4]
     psi_cmd, vh_cmd, speed_cmd, spray_on, _x, _y, h, vx, vy, vh, phi, theta, psi, p, q, r = uc
 
     # Outer loop: tilt demands and reference-filter accelerations (eppo_blocks.controller.outer_loop).
     e_f, e_r = heading_frame_velocity_error(psi_d, speed_cmd, vx, vy, psi)
+    eta_f, eta_r = earth_to_heading(eta_x, eta_y, psi)          # earth-frame integral, resolved at the yaw
     phi_c, theta_c, eta_f_rate, eta_r_rate, tilt_limited = tilt_demands(e_f, e_r, eta_f, eta_r, m_hat, g, n)
+    eta_x_rate, eta_y_rate = heading_to_earth(eta_f_rate, eta_r_rate, psi)
     phi_d_acc = second_order_filter_acceleration(phi_c - phi_d, phi_d_rate, g.omega_att, g.zeta_att)
     theta_d_acc = second_order_filter_acceleration(theta_c - theta_d, theta_d_rate, g.omega_att, g.zeta_att)
     psi_d_acc = heading_filter_acceleration(psi_cmd, psi_d, psi_d_rate, g)
@@ -163,7 +166,7 @@ def _law(xc: list[float], uc: list[float], cp: ControllerParams, adapt: bool):
     cmd = rotor_commands(tau_d, phi, theta, p_inv, q_inv, n, c.flap_inv, int(g.inversion_iterations), air)
 
     xc_rate = [phi_d_rate, phi_d_acc, theta_d_rate, theta_d_acc, psi_d_rate, psi_d_acc, vh_d, vh_d_rate,
-               *delta1, eta_f_rate, eta_r_rate, *lam_rate]
+               *delta1, eta_x_rate, eta_y_rate, *lam_rate]
     outputs = [cmd.Tm, cmd.Tt, cmd.delta_lon, cmd.delta_lat, *lam_hat, *delta1,
                vh - vh_cmd, math.hypot(vx, vy) - speed_cmd, wrap_angle(psi - psi_cmd),
                1.0 if cmd.saturated else 0.0]

@@ -15,11 +15,17 @@ are known exactly (command-filtered backstepping; the filters are ours, [beyond 
 Tilt demands from the horizontal-velocity error (design.md section 4). The desired velocity is
 the cruise speed along the heading reference, v_d = speed_cmd [cos psi_d, sin psi_d], so the
 velocity turns with the nose. Its error e = v_d - v is resolved in the heading frame
-(forward, right) of the measured yaw psi, where the bias that the integral eta holds (the
-trim tilt) is fixed to the airframe::
+(forward, right) of the measured yaw psi. The integral eta = (eta_x, eta_y) is kept in the
+earth frame (north, east) and resolved into the heading frame at every step,
+(eta_f, eta_r) = R(psi)^T eta: the bias it holds is mostly the tilt against the wind's drag,
+which is fixed to the earth, so a heading change (a turn in hover at the goal) leaves the
+compensation pointing into the wind instead of turning it with the nose (design.md section 4)::
 
-    a_f = k_v e_f + k_vi eta_f,          a_r = k_v e_r + k_vi eta_r,        eta' = sat(e, e_int_max)
+    a_f = k_v e_f + k_vi eta_f,          a_r = k_v e_r + k_vi eta_r
+    (eta_x', eta_y') = R(psi) (sat(e_f, e_int_max), sat(e_r, e_int_max))
     theta_c = sat(-atan(a_f / g), tilt_max),   phi_c = sat(atan(a_r / g) + phi_ff, tilt_max)
+
+At a constant heading this is the heading-frame PI loop exactly (R constant).
 
 (small-angle point-mass relation: nose down accelerates forward, right roll accelerates to
 the right). Two anti-windup measures: the integrand is the error limited to e_int_max, so a
@@ -61,6 +67,18 @@ def heading_frame_velocity_error(psi_d: float, speed_cmd: float, vx: float, vy: 
     ey = speed_cmd * math.sin(psi_d) - vy
     c, s = math.cos(psi), math.sin(psi)
     return c * ex + s * ey, -s * ex + c * ey
+
+
+def earth_to_heading(x: float, y: float, psi: float) -> tuple[float, float]:
+    """(forward, right) components of the earth-frame vector (x north, y east) at heading psi: R(psi)^T v."""
+    c, s = math.cos(psi), math.sin(psi)
+    return c * x + s * y, -s * x + c * y
+
+
+def heading_to_earth(f: float, r: float, psi: float) -> tuple[float, float]:
+    """(north, east) components of the heading-frame vector (forward f, right r): R(psi) v."""
+    c, s = math.cos(psi), math.sin(psi)
+    return c * f - s * r, s * f + c * r
 
 
 def tilt_demands(e_f: float, e_r: float, eta_f: float, eta_r: float, m_hat: float, gains, nominal):
