@@ -67,3 +67,30 @@ def test_fair_ratio(plan):
     assert rows[0]["free_time_s"] == 100.0 and rows[0]["detour_s"] == 12.0
     assert rows[1]["fair_time_ratio"] is None
     assert rows[2]["fair_time_ratio"] is None and rows[2]["free_time_s"] is None
+
+
+class _FakeExecutor:
+    """Stands in for the flights: every obstacle-free flight 'reaches' the goal at 50 s."""
+
+    def __init__(self):
+        self.specs = []
+
+    def run(self, specs, source):
+        from types import SimpleNamespace
+        self.specs = list(specs)
+        for spec in self.specs:
+            yield SimpleNamespace(index=spec.index, run_id=spec.run_id,
+                                  row={"status": "ok", "time_to_goal_s": 50.0, "reached_goal": True})
+
+
+def test_cached_detour_is_the_mission_s_not_the_obstacle_free_flight_s(plan, tmp_path):
+    """The cache's detour comes from the mission's field (a thin wall: > 0.5 s), although the flight
+    it caches has no obstacles (whose own planned detour is 0)."""
+    from orchestrator.studies.batch.free_time import obstacle_free_times
+    executor = _FakeExecutor()
+    cache = obstacle_free_times(plan, tmp_path, executor, None, log=lambda *_: None)
+    assert all(spec.scenario.obstacles == () for spec in executor.specs)
+    wall = plan.runs[0]
+    entry = cache[mission_key(wall)]
+    assert entry["detour_s"] == pytest.approx(detour_time(wall)) and entry["detour_s"] > 0.5
+    assert detour_time(free_spec(wall, 0)) == 0.0

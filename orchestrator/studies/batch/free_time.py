@@ -79,10 +79,12 @@ def obstacle_free_times(plan: Plan, out: Path | str, executor, source, log=print
     out = Path(out)
     cache = load_free_times(out)
     pending: dict[str, RunSpec] = {}
+    missions: dict[str, RunSpec] = {}           # a run of each mission, with its obstacles (for the detour)
     for spec in plan.runs:
         key = mission_key(spec)
         if key not in cache and key not in pending:
             pending[key] = free_spec(spec, len(pending))
+            missions[key] = spec
     if pending:
         log(f"{plan.study.name}: {len(pending)} obstacle-free flights (one per mission, cached in {out / FREE_FILE})")
         keys = list(pending)
@@ -95,7 +97,8 @@ def obstacle_free_times(plan: Plan, out: Path | str, executor, source, log=print
                               "error": row.get("error")}
                 continue
             cache[key] = {"free_time_s": row["time_to_goal_s"], "reached": bool(row["reached_goal"]),
-                          "detour_s": detour_time(pending[key]), "run_id": outcome.run_id}
+                          "detour_s": detour_time(missions[key]), "run_id": outcome.run_id}
+            # (the detour of the mission's field, not of the obstacle-free flight, whose is always 0)
         tmp = out / (FREE_FILE + ".part")
         tmp.write_text(json.dumps(cache, indent=1, sort_keys=True))
         tmp.replace(out / FREE_FILE)
