@@ -4,16 +4,13 @@
   fast as the same route in calm air (within 15 %; the goal ramp and the capture are the same).
   The velocity loop's integral held in the heading frame turned with the nose settling back after
   braking and drifted the helicopter off the goal: it reached it 31 s late (62.4 s against 31.5 s).
-* Windy hold in a dense field: the 32-obstacle field of tests/test_safety_layer.py in 5 m/s wind
-  stays within 1 m of the goal after reaching it (1.23 m before the integral was kept in the
-  earth frame).
-Both references are the same commander flown over the same route, not figures of the code.
+* The windy hold (within 1 m of the goal after reaching it, also in wind: the dense field of 32
+  in 5 m/s wind went 1.23 m off before) is asserted for every class of tests/test_safety_layer.py.
+The reference is the same commander flown over the same route, not figures of the code.
 """
-import math
-
 import numpy as np
 
-from test_safety_layer import CLASSES, COMMANDER, GOAL_HOLD_M, PLANT, figures, fly, scenario
+from test_safety_layer import COMMANDER, GOAL_HOLD_M, PLANT, fly, scenario
 
 ROUTE = ((0.0, 0.0), (150.0, 0.0))
 SPEED = 7.0
@@ -41,11 +38,3 @@ def test_tailwind_goal_approach_is_not_slower_than_in_calm_air():
     assert t_tail <= TIME_SLACK * t_calm, (t_tail, t_calm)
     assert distance_after_goal(s, tail) < GOAL_HOLD_M
 
-
-def test_dense_field_in_wind_holds_the_goal_within_a_metre():
-    route, obstacles, speed, wind = CLASSES["dense field of 32, 5 m/s, 5 m/s wind"]
-    assert math.hypot(*wind) == 5.0
-    s = scenario(route, obstacles, speed)
-    f = figures(s, fly(s, wind))
-    assert f["reached"], f
-    assert f["after_goal"] < GOAL_HOLD_M, f

@@ -6,7 +6,8 @@ Gauss-Seidel 0.02 s, every step recorded) over each failure class of the safety 
 * keep >= 0.5 m from every minimum safety area, from the plant's state at every step [S1];
 * reach the goal [S2][S3] within 1.5 x its obstacle-free time (the same commander over the same
   route without obstacles, same wind) plus the planned detour at cruise speed [S5];
-* stay within 1 m of the goal once it has reached it (calm air) [S5];
+* stay within 1 m of the goal once it has reached it, in calm air and in wind (the dense field of
+  32 in 5 m/s wind went 1.23 m off before the velocity integral was held in the earth frame) [S5];
 * never step the yaw command by more than 30 deg while the summed force is below 0.1 m/s [S4].
 
 Also: the filter alone (route layer removed) holds the margin in front of a wall, and without
@@ -133,8 +134,7 @@ def test_shipped_commander_on_each_failure_class(name):
     assert f["clearance"] >= STATED_MARGIN_M, f
     assert f["reached"] and f["time"] <= f["allowed_time"], f
     assert f["low_force_jump"] <= YAW_JUMP_DEG, f
-    if wind == (0.0, 0.0):
-        assert f["after_goal"] < GOAL_HOLD_M, f
+    assert f["after_goal"] < GOAL_HOLD_M, f
 
 
 def test_the_paper_field_fails_where_the_layer_holds():
