@@ -11,8 +11,8 @@ from eppo_blocks.controller.backstepping import (gamma_inverse, gamma_inverse_ra
 from eppo_blocks.controller.law import (IUC, IXC, UC_NAMES, XC_NAMES, YC_NAMES, ControllerBlock,
                                     ControllerInputError, control_law, controller_output, controller_update,
                                     initial_controller_state)
-from eppo_blocks.controller.params import load_controller_params
-from eppo_blocks.controller.outer_loop import hover_bank_feedforward
+from eppo_blocks.controller.params import ControllerParams, load_controller_params, nominal_from_plant_sets
+from eppo_blocks.controller.outer_loop import hover_bank_feedforward, hover_tilt_feedforward, loaded_hub_heights
 from eppo_blocks.plant.dynamics import initial_state, plant_output
 from eppo_blocks.plant.params import load_plant_params
 from eppo_blocks.controller.rotor_inversion import cyclic_from_flapping, inversion_rates, invert_forces_moments, rotor_commands
@@ -125,14 +125,44 @@ def test_saturation_is_reported(cp):
     assert not calm.saturated
 
 
-@pytest.mark.parametrize("payload", ["payload_10kg", "payload_16kg"])
-def test_hover_bank_feedforward_is_close_to_the_plants_trim(cp, payload):
-    plant = load_plant_params(payload)
+def _airframe_and_controller(airframe_set: str, payload: float, **airframe_changes):
+    """Plant parameters and the controller's parameters (nominal model from the same, possibly changed, airframe)."""
+    sfx = "" if airframe_set == "x-cell" else "_" + airframe_set
+    files = dict(airframe="airframe" + sfx, aero="aero" + sfx, limits="limits" + sfx)
+    plant = load_plant_params(payload, **files)
+    if airframe_changes:
+        plant = dataclasses.replace(plant, airframe=dataclasses.replace(plant.airframe, **airframe_changes))
+    gains = load_controller_params("controller_gains" + sfx, **files).gains
+    return plant, ControllerParams(nominal_from_plant_sets(plant.airframe, plant.limits, plant.spray, plant.aero), gains)
+
+
+@pytest.mark.parametrize("airframe_set, payload, changes", [
+    ("x-cell", 10.0, {}), ("x-cell", 16.0, {}), ("x-cell", 0.0, {}), ("r50", 10.0, {}), ("r50", 16.0, {}),
+    # hub off the CG vertical and a lower tank: the hover trim then pitches and banks further
+    ("x-cell", 13.0, {"xm": 0.03, "ym": -0.02, "tank_offset": 0.35}),
+    ("r50", 4.0, {"xm": -0.02, "ym": 0.015}),
+])
+def test_hover_tilt_feedforward_is_the_plants_hover_trim(airframe_set, payload, changes):
+    """The feed-forward is the hover trim of the nominal model with the loaded hub heights, so at the
+    true mass it is the plant's trim (solved independently by Newton, eppo_blocks.plant.trim) to
+    the fixed-point sweeps' precision: the velocity integral holds nothing at hover."""
+    plant, cp = _airframe_and_controller(airframe_set, payload, **changes)
     point = trim(plant, h=3.0)
-    m = plant.airframe.mass_empty + plant.payload.payload_mass
-    # The nominal model has the empty airframe's hub heights: within 0.003 rad of the true trim.
-    assert hover_bank_feedforward(m, cp.nominal) == pytest.approx(point.x[6], abs=0.003)
-    assert point.x[6] < -0.05           # a real bias (about -4 deg) that the feed-forward removes
+    m = plant.airframe.mass_empty + payload
+    phi_ff, theta_ff = hover_tilt_feedforward(m, cp.nominal)
+    assert phi_ff == pytest.approx(point.x[6], abs=1e-9)
+    assert theta_ff == pytest.approx(point.x[7], abs=1e-9)
+    assert hover_bank_feedforward(m, cp.nominal) == phi_ff
+    assert point.x[6] < -0.05                # a real bias (about -4 deg) that the feed-forward removes
+    if changes.get("xm"):
+        assert abs(point.x[7]) > 1e-3        # the hub offset pitches the trim: theta_ff is exercised
+    # the empty airframe's hub heights (the nominal model before the loaded CG) miss the trim with a payload
+    hm, ht = loaded_hub_heights(m, cp.nominal)
+    assert hm - cp.nominal.hm == pytest.approx(payload * plant.airframe.tank_offset / m, rel=1e-12)
+    assert ht - cp.nominal.ht == pytest.approx(hm - cp.nominal.hm, rel=1e-12)
+    if payload > 0.0:
+        empty_cg = dataclasses.replace(cp.nominal, tank_offset=0.0)
+        assert abs(hover_tilt_feedforward(m, empty_cg)[0] - point.x[6]) > 1e-3
 
 
 def _uc_at(point, plant, **commands):

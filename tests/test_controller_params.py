@@ -31,7 +31,10 @@ def test_nominal_model_is_the_plants_airframe_file(params):
     assert n.hm == 0.4377457 and n.lt == 1.6951003 and n.Cma == 650.14434 and n.tau_flap == 0.2062336
     assert n.Tm_max == 1040.0 and n.cyclic_max == 0.13962634
     assert params.spray_mass_rate == pytest.approx(0.8 / 60.0, rel=1e-12)   # 800 mL/min at 1 kg/L
-    assert not {"mass_empty", "Ixx_empty", "Iyy_empty", "Izz_empty"} & set(params.flat())
+    # The mass and inertias are estimated, not known; the empty airframe's mass and the tank's offset
+    # are airframe data that place the loaded CG for the hover-trim feed-forward (design.md section 4.1).
+    assert not {"payload_mass", "Ixx_empty", "Iyy_empty", "Izz_empty"} & set(params.flat())
+    assert n.mass_empty == 37.0 and n.tank_offset == 0.2
 
 
 def test_mid_payload_initial_estimates_lie_between_the_two_payloads(params):

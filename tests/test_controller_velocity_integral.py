@@ -10,7 +10,7 @@ import math
 import pytest
 
 from eppo_blocks.controller.law import IUC, IXC, UC_NAMES, control_law, initial_controller_state
-from eppo_blocks.controller.outer_loop import hover_bank_feedforward
+from eppo_blocks.controller.outer_loop import hover_tilt_feedforward
 from eppo_blocks.controller.params import load_controller_params
 
 CP = load_controller_params()
@@ -32,8 +32,8 @@ def test_stored_integral_demands_the_same_earth_frame_acceleration_at_any_yaw(ps
     psi = math.radians(psi_deg)
     eta_x, eta_y = 1.3, -0.7                          # m/s s, north and east
     res = law_at(psi, eta_x, eta_y)
-    phi_ff = hover_bank_feedforward(CP.lambda0[4], CP.nominal)
-    a_f = -G * math.tan(res.theta_c)                  # theta_c = -atan(a_f / g)
+    phi_ff, theta_ff = hover_tilt_feedforward(CP.lambda0[4], CP.nominal)
+    a_f = -G * math.tan(res.theta_c - theta_ff)       # theta_c = -atan(a_f / g) + theta_ff
     a_r = G * math.tan(res.phi_c - phi_ff)            # phi_c = atan(a_r / g) + phi_ff
     ax = math.cos(psi) * a_f - math.sin(psi) * a_r    # back to north, east
     ay = math.sin(psi) * a_f + math.cos(psi) * a_r

@@ -27,11 +27,6 @@ def hover_check(fmu_dir):
 
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "since the velocity integral is held in the earth frame (design.md section 4) the hover check's vx "
-    "misses the 5 % tolerance: 6.2 % of a 0.016 m/s excursion (1.0 mm/s). The absolute error scales "
-    "with the steps (1.02, 0.48, 0.23 mm/s at 1, 1/2, 1/4 of them) while the excursion, the start "
-    "transient's, does not; the cause is not proven (design.md section 8.8)"))
 def test_hover_step_matches_within_tolerance(hover_check):
     _, cc = hover_check
     assert cc.max_error_sampled <= SETTINGS.crosscheck_tolerance

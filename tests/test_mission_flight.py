@@ -96,10 +96,12 @@ def test_next_swath_skips_the_dry_rest_of_the_swath_in_the_closed_loop(method, s
 
 
 @pytest.mark.xfail(strict=True, reason=(
-    "since the velocity integral is held in the earth frame (design.md section 4) the part of the trim "
-    "bias fixed to the airframe is re-integrated after the return's turn-round in hover: the return "
-    "drifts 1.7 m off the reversed line (0.8 m with the heading-frame integral) and sprays again only "
-    "from 92.5 m east, so 121 of the band's 184 m^2 stay dry (63.6 before); design.md section 9"))
+    "since the velocity integral is held in the earth frame (design.md section 4) the return after the "
+    "turn-round in hover drifts 1.7 m off the reversed line (0.8 m with the heading-frame integral) and "
+    "sprays again only from about 92 m east: 115 of the band's 184 m^2 stay dry (63.6 with the "
+    "heading-frame integral). Not the trim bias: with the hover-trim feed-forward the integral holds "
+    "nothing at hover, and a feed-forward of the whole calm-air trim at the measured speed still leaves "
+    "106 m^2 dry (design.md section 9)"))
 def test_breakpoint_recovers_the_stretch_behind_the_obstacle_that_projection_leaves_dry():
     # Five swaths east along a 150 m strip, a pole on the third swath's line (north 20 m, east 75 m,
     # radius 1 m), flown by the shipped commander (its route detours round the pole close to the line).

@@ -23,18 +23,30 @@ compensation pointing into the wind instead of turning it with the nose (design.
 
     a_f = k_v e_f + k_vi eta_f,          a_r = k_v e_r + k_vi eta_r
     (eta_x', eta_y') = R(psi) (sat(e_f, e_int_max), sat(e_r, e_int_max))
-    theta_c = sat(-atan(a_f / g), tilt_max),   phi_c = sat(atan(a_r / g) + phi_ff, tilt_max)
+    theta_c = sat(-atan(a_f / g) + theta_ff, tilt_max),   phi_c = sat(atan(a_r / g) + phi_ff, tilt_max)
 
 At a constant heading this is the heading-frame PI loop exactly (R constant).
 
 (small-angle point-mass relation: nose down accelerates forward, right roll accelerates to
 the right). Two anti-windup measures: the integrand is the error limited to e_int_max, so a
 large speed change does not charge eta (it is there for the small trim biases), and eta stops
-integrating in an axis whose demand is saturated and whose error pushes further. ``phi_ff`` is the hover bank that balances the tail rotor's
-side force, from the nominal model of design.md section 2 at hover (our feed-forward):
-N = 0 gives Tt = Qm(Tm)/lt with Tm = m_hat g; L = 0 gives the lateral flapping
-b = -sigma ht Tt / (hm Tm + Cmb); the body-y force balance m g sin(phi) + Tm sin(b) + sigma Tt = 0
-then gives phi_ff = -asin((sigma Tt + Tm sin b) / (m_hat g)).
+integrating in an axis whose demand is saturated and whose error pushes further.
+
+``phi_ff`` and ``theta_ff`` (our feed-forward, design.md section 4.1) are the bank and pitch of the
+hover trim of the nominal model (design.md section 2.2 at zero airspeed, rates and flapping at
+rest) for the estimated mass, with the hub heights above the *loaded* centre of gravity (the
+tank's CG shift of design.md section 2.4, z_c = (m_hat - m_e) d / m_hat): they hold the part of
+the trim bias that is fixed to the airframe, so that the earth-frame integral above carries
+only what is fixed to the earth (the wind's drag). The trim is solved by a fixed number of
+sweeps (``HOVER_TRIM_SWEEPS``, a smooth static function) from Tm = m_hat g, a = b = 0::
+
+    Qm = CQ Tm^1.5 + DQ,   Tt = Qm cos a cos b / lt                              (N = 0)
+    a <- -(xm Tm cos a cos b + hm Tm (sin a - a)) / (hm Tm + Cma)               (M = 0)
+    b <- -(sigma ht Tt - ym Tm cos a cos b + hm Tm (sin b - b)) / (hm Tm + Cmb) (L = 0)
+    f = (-Tm sin a, Tm sin b + sigma Tt, -Tm cos a cos b),   Tm <- Tm m_hat g / |f|
+
+and the body force balances gravity, f = -m_hat g R^T e3:
+phi_ff = atan2(-f_y, -f_z), theta_ff = atan2(f_x, sqrt(f_y^2 + f_z^2)).
 """
 from __future__ import annotations
 
@@ -48,16 +60,42 @@ def clip(value: float, limit: float) -> float:
     return min(max(value, -limit), limit)
 
 
-def hover_bank_feedforward(m_hat: float, nominal) -> float:
-    """Roll angle that balances the tail rotor's side force at hover (module docstring)."""
+#: Fixed-point sweeps of the hover trim (module docstring): from Tm = m_hat g the bank is within
+#: 1e-12 rad of the converged trim after 4 (tests/test_controller_law.py).
+HOVER_TRIM_SWEEPS = 4
+
+
+def loaded_hub_heights(m_hat: float, nominal) -> tuple[float, float]:
+    """(hm, ht) above the loaded CG at the estimated mass: the empty airframe's plus the tank's
+    CG shift z_c = m_p d / m_hat, m_p = max(m_hat - m_e, 0) (design.md section 2.4)."""
     n = nominal
-    g = n.gravity
-    Tm = m_hat * g
-    Qm = n.CQ * Tm ** 1.5 + n.DQ
-    Tt = Qm / n.lt
-    b = -n.rotor_direction * n.ht * Tt / (n.hm * Tm + n.Cmb)
-    ratio = (n.rotor_direction * Tt + Tm * math.sin(b)) / (m_hat * g)
-    return -math.asin(clip(ratio, 1.0))
+    z_c = max(m_hat - n.mass_empty, 0.0) * n.tank_offset / m_hat
+    return n.hm + z_c, n.ht + z_c
+
+
+def hover_tilt_feedforward(m_hat: float, nominal) -> tuple[float, float]:
+    """(phi_ff, theta_ff): bank and pitch of the nominal model's hover trim at m_hat (module docstring)."""
+    n = nominal
+    sin, cos = math.sin, math.cos
+    weight = m_hat * n.gravity
+    hm, ht = loaded_hub_heights(m_hat, n)
+    sigma = n.rotor_direction
+    Tm, a, b = weight, 0.0, 0.0
+    fx, fy, fz = 0.0, 0.0, -weight
+    for _ in range(HOVER_TRIM_SWEEPS):
+        cacb = cos(a) * cos(b)
+        Tt = (n.CQ * Tm ** 1.5 + n.DQ) * cacb / n.lt
+        hm_Tm = hm * Tm
+        a = -(n.xm * Tm * cacb + hm_Tm * (sin(a) - a)) / (hm_Tm + n.Cma)
+        b = -(sigma * ht * Tt - n.ym * Tm * cacb + hm_Tm * (sin(b) - b)) / (hm_Tm + n.Cmb)
+        fx, fy, fz = -Tm * sin(a), Tm * sin(b) + sigma * Tt, -Tm * cos(a) * cos(b)
+        Tm = Tm * weight / math.sqrt(fx * fx + fy * fy + fz * fz)
+    return math.atan2(-fy, -fz), math.atan2(fx, math.sqrt(fy * fy + fz * fz))
+
+
+def hover_bank_feedforward(m_hat: float, nominal) -> float:
+    """phi_ff of :func:`hover_tilt_feedforward`: the hover trim's bank at m_hat."""
+    return hover_tilt_feedforward(m_hat, nominal)[0]
 
 
 def heading_frame_velocity_error(psi_d: float, speed_cmd: float, vx: float, vy: float,
@@ -89,8 +127,9 @@ def tilt_demands(e_f: float, e_r: float, eta_f: float, eta_r: float, m_hat: floa
     g = nominal.gravity
     a_f = gains.k_v * e_f + gains.k_vi * eta_f
     a_r = gains.k_v * e_r + gains.k_vi * eta_r
-    theta_raw = -math.atan(a_f / g)
-    phi_raw = math.atan(a_r / g) + hover_bank_feedforward(m_hat, nominal)
+    phi_ff, theta_ff = hover_tilt_feedforward(m_hat, nominal)
+    theta_raw = -math.atan(a_f / g) + theta_ff
+    phi_raw = math.atan(a_r / g) + phi_ff
     limit = gains.tilt_max
     theta_c, phi_c = clip(theta_raw, limit), clip(phi_raw, limit)
     # Anti-windup: a saturated axis integrates only errors that bring it back (theta falls as e_f grows).

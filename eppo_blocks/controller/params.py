@@ -35,7 +35,9 @@ LAMBDA_NAMES = ("Ixx", "Iyy", "Izz", "Ixz", "m")
 
 # --- nominal model: a copy of the plant's declarations for the keys the controller uses -----
 NOMINAL_AIRFRAME_KEYS = ("hm", "xm", "ym", "lt", "ht", "Cma", "Cmb", "A_lon", "A_lat", "B_lon", "B_lat",
-                         "tau_flap", "CQ", "DQ", "rotor_direction", "gravity", "rho_air")
+                         "tau_flap", "CQ", "DQ", "rotor_direction", "gravity", "rho_air",
+                         # the loaded CG of the hover-trim feed-forward (design.md sections 2.4 and 4.1)
+                         "mass_empty", "tank_offset")
 # The torque at airspeed (design.md section 8.2, eppo_blocks.controller.rotor_inversion.nominal_torque).
 NOMINAL_AERO_KEYS = ("airspeed_terms", "rotor_radius", "rotor_speed", "profile_torque_mu2", "inflow_iterations")
 NOMINAL_LIMIT_KEYS = ("Tm_min", "Tm_max", "Tt_max", "cyclic_max", "flap_max")
