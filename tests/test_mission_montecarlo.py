@@ -104,3 +104,12 @@ def test_field_range_errors_name_the_file_and_the_key(tmp_path, key, value, name
     with pytest.raises(ParameterError) as info:
         load_ranges(bad)
     assert info.value.origin == str(bad) and info.value.key == named and words in str(info.value)
+
+
+def test_the_command_line_offers_every_resume_rule_of_the_field_format(monkeypatch):
+    from eppo_blocks.mission.field import RESUME_RULES
+    from orchestrator.studies.mission import montecarlo
+    seen = {}
+    monkeypatch.setattr(montecarlo, "run_study", lambda fields, out, **kw: seen.update(kw))
+    assert montecarlo.main(["--fields", "1", "--resume", *RESUME_RULES]) == 0
+    assert seen["resumes"] == RESUME_RULES and "breakpoint" in RESUME_RULES

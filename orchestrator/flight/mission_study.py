@@ -33,7 +33,7 @@ import numpy as np
 from scipy import stats as scistats
 
 from eppo_blocks.commander.spray_logic import RESUME_CODES
-from eppo_blocks.mission.field import Field, load_field
+from eppo_blocks.mission.field import RESUME_RULES, Field, load_field
 from eppo_blocks.mission.planner import plan_coverage
 from eppo_blocks.paramfile import ParameterError
 from eppo_blocks.scenario import Scenario
@@ -42,7 +42,7 @@ MISSION_COLUMNS = ("finished", "job_time_s", "sprayed_percent", "missed_percent"
                    "sprayed_area_m2", "missed_area_m2", "double_sprayed_area_m2", "chemical_used_L", "tank_empty")
 BOOL_COLUMNS = ("finished", "tank_empty")
 #: The resume rules a study may vary (design.md section 9).
-RESUME_FACTOR_VALUES = ("projection", "next_swath", "breakpoint")
+RESUME_FACTOR_VALUES = RESUME_RULES
 DEFAULT_RANGES = "mission_field_ranges"
 
 

@@ -4,7 +4,7 @@ same field), the resume rule as a factor; paired ratios improved / traditional o
 and the job time with 95 % intervals.
 
 ``python -m orchestrator.studies.mission.montecarlo --fields 100 [--workers 2] [--seed N]
-[--resume projection next_swath] [--out DIR]`` writes ``runs.csv`` (one row a mission),
+[--resume projection next_swath breakpoint] [--out DIR]`` writes ``runs.csv`` (one row a mission),
 ``stats.json`` and ``report.md``/``report.html``.
 
 Field f is drawn from ``numpy.random.default_rng(SeedSequence(seed, spawn_key=(f,)))`` only, so a
@@ -23,7 +23,7 @@ from scipy import stats as scistats
 
 from orchestrator.flight.mission import fly_mission
 from orchestrator.flight.mission_fields import SEED, load_ranges, random_field   # noqa: F401 - the study's API
-from orchestrator.flight.mission_study import paired_ratio                      # noqa: F401
+from orchestrator.flight.mission_study import RESUME_FACTOR_VALUES, paired_ratio  # noqa: F401
 from orchestrator.flight.run import write_json
 from orchestrator.reports import Document, Paragraph, Table, write_document
 
@@ -170,7 +170,7 @@ def main(argv=None) -> int:
     parser.add_argument("--fields", type=int, default=100)
     parser.add_argument("--seed", type=int, default=SEED)
     parser.add_argument("--workers", type=int, default=1)
-    parser.add_argument("--resume", nargs="+", default=["projection"], choices=["projection", "next_swath"])
+    parser.add_argument("--resume", nargs="+", default=["projection"], choices=list(RESUME_FACTOR_VALUES))
     parser.add_argument("--out", default="out/mission_mc")
     parser.add_argument("--summarise", action="store_true", help="only recompute stats and report from OUT/runs.csv")
     args = parser.parse_args(argv)
