@@ -1,7 +1,7 @@
 """AvoidanceCommander FMU: thin pythonfmu wrapper of :mod:`eppo_blocks.commander.avoidance` (design.md sections 3 and 5).
 
 Inputs are the plant's measured outputs (same names, so connections go by name): x, y, h,
-vx, vy, vh, psi. Outputs: psi_cmd, vh_cmd, speed_cmd, spray_cmd and the diagnostics of
+vx, vy, vh, psi. Outputs: psi_cmd, vh_cmd, speed_cmd, side_speed_cmd, spray_cmd and the diagnostics of
 :class:`eppo_blocks.commander.avoidance.AvoidanceCommanderBlock`. Parameters: method, cruise speed,
 spraying height, every field constant, the route as ``waypoint[i].x/.y/.spray`` (i < 256), the spray logic (``spray_logic``, ``spray.*``) and the
 obstacles as ``obstacle[i].shape/.x/.y/.height/.radius/.alpha/.width/.length/.heading``
@@ -47,6 +47,8 @@ _OUTPUT_ROWS = {
     "psi_cmd": ("rad", 0.0, "yaw command from north towards east, wrapped to [-pi, pi)"),
     "vh_cmd": ("m/s", 0.0, "vertical-speed command (up-positive), within [-vh_down_max, vh_up_max]"),
     "speed_cmd": ("m/s", 0.0, "horizontal-speed command along psi_cmd: cruise, slowing to 0 at the goal"),
+    "side_speed_cmd": ("m/s", 0.0, "side-speed command across psi_cmd, right-positive: the shipped commander's "
+                                   "position hold at the goal (design.md section 3c); 0 for the paper's fields"),
     "spray_cmd": ("1", 0.0, "nozzle command, fraction of the nominal flow: 1 while flying the route, 0 once the goal "
                             "is reached; with spray_logic = 1 the mission's rules (design.md section 9)"),
     "dominant_index": ("", -1, "index of the obstacle with the largest acting force, -1 if none acts"),

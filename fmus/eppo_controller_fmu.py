@@ -1,8 +1,9 @@
 """BacksteppingController FMU: thin pythonfmu wrapper of :class:`eppo_blocks.controller.law.ControllerBlock`.
 
 Adaptive backstepping flight controller of design.md section 4 (see fmus/README-BacksteppingController.md).
-Inputs: the avoidance layer's commands psi_cmd, vh_cmd, speed_cmd, the nozzle command spray_on
-and the plant's measured outputs (same names as the HelicopterPlant's). Outputs: the plant's
+Inputs: the avoidance layer's commands psi_cmd, vh_cmd, speed_cmd, the nozzle command spray_on,
+the plant's measured outputs (same names as the HelicopterPlant's) and the side-speed command
+side_speed_cmd (start 0: a host that does not connect it flies the law as before). Outputs: the plant's
 inputs Tm, Tt, delta_lon, delta_lat, the estimates Lambda_hat, tracking errors and a saturation
 flag. Parameters: the nominal airframe model (the plant's keys, defaults from models/ as shipped
 in the FMU's resources) and every gain, initial estimate and bound of models/controller_gains.toml.
@@ -47,6 +48,9 @@ INPUTS = (
     Var("p", "input", "rad/s", 0.0, "measured body roll rate"),
     Var("q", "input", "rad/s", 0.0, "measured body pitch rate"),
     Var("r", "input", "rad/s", 0.0, "measured body yaw rate"),
+    Var("side_speed_cmd", "input", "m/s", 0.0, "side-speed command across the heading reference, right-positive "
+                                               "(the commander's position hold at the goal; 0, the start value, leaves "
+                                               "the law as without it)"),
 )
 OUTPUTS = (
     Var("Tm", "output", "N", 0.0, "main-rotor thrust command"),

@@ -63,7 +63,7 @@ def test_adaptation_values_are_the_projected_gradient():
 
 def test_block_step_values_are_its_step_in_order():
     cp = load_controller_params()
-    uc = [0.3, 0.5, 3.0, 1.0, 0.0, 0.0, 3.0, 0.1, 0.2, 0.0, 0.01, -0.02, 0.2, 0.0, 0.0, 0.0]
+    uc = [0.3, 0.5, 3.0, 1.0, 0.0, 0.0, 3.0, 0.1, 0.2, 0.0, 0.01, -0.02, 0.2, 0.0, 0.0, 0.0, 0.0]
     a, b = ControllerBlock(cp), ControllerBlock(cp)
     for _ in range(5):
         named, values = a.step(uc, 0.02), b.step_values(uc, 0.02)

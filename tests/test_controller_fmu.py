@@ -5,7 +5,7 @@ import pytest
 from fmpy.model_description import read_model_description
 from fmpy.validation import validate_fmu
 
-from eppo_blocks.controller.law import UC_NAMES, YC_NAMES, ControllerBlock
+from eppo_blocks.controller.law import UC_NAMES, YC_NAMES, ControllerBlock, inputs_from
 from eppo_blocks.controller.params import load_controller_params
 from eppo_blocks.plant.dynamics import OUTPUT_NAMES, advance, plant_output
 from eppo_blocks.plant.params import load_plant_params
@@ -31,7 +31,7 @@ def commands_at(n: int) -> dict:
 
 def measured(x, plant, cmd) -> dict:
     y = dict(zip(OUTPUT_NAMES, plant_output(0, x, None, plant)))
-    return {name: float(cmd[name]) if name in cmd else float(y[name]) for name in UC_NAMES}
+    return dict(zip(UC_NAMES, inputs_from(cmd, y)))
 
 
 def get_outputs(inst, t):
@@ -48,7 +48,9 @@ def test_validates_clean_with_units_descriptions_and_the_contract_ports(ctrl_fmu
     assert all(v.unit for v in reals) and all(v.description for v in md.modelVariables)
     inputs = [v.name for v in md.modelVariables if v.causality == "input"]
     assert inputs == ["psi_cmd", "vh_cmd", "speed_cmd", "spray_on", "x", "y", "h", "vx", "vy", "vh",
-                      "phi", "theta", "psi", "p", "q", "r"]
+                      "phi", "theta", "psi", "p", "q", "r", "side_speed_cmd"]
+    side = next(v for v in md.modelVariables if v.name == "side_speed_cmd")
+    assert (side.type, side.unit, float(side.start)) == ("Real", "m/s", 0.0)   # start 0: the law as without it
     assert [u.variable.name for u in md.outputs] == ["Tm", "Tt", "delta_lon", "delta_lat", "Ixx_hat", "Iyy_hat",
                                                      "Izz_hat", "Ixz_hat", "m_hat", "e_phi", "e_theta", "e_psi",
                                                      "e_z", "e_vh", "e_speed", "e_heading", "saturated"]

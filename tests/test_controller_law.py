@@ -8,7 +8,7 @@ from scipy.optimize import minimize
 
 from eppo_blocks.controller.backstepping import (gamma_inverse, gamma_inverse_rate, gamma_matrix, mass_matrix,
                                       project_to_tangent_cone, regressor)
-from eppo_blocks.controller.law import (IUC, IXC, UC_NAMES, XC_NAMES, YC_NAMES, ControllerBlock,
+from eppo_blocks.controller.law import (IUC, IXC, UC_NAMES, XC_NAMES, YC_NAMES, ControllerBlock, inputs_from,
                                     ControllerInputError, control_law, controller_output, controller_update,
                                     initial_controller_state)
 from eppo_blocks.controller.params import load_controller_params
@@ -140,7 +140,7 @@ def _uc_at(point, plant, **commands):
                  plant_output(0, point.x, point.u, plant)))
     base = dict(psi_cmd=0.0, vh_cmd=0.0, speed_cmd=0.0, spray_on=0.0)
     base.update(commands)
-    return [base[n] if n in base else y[n] for n in UC_NAMES]
+    return inputs_from(base, y)
 
 
 def test_law_at_hover_trim_with_true_estimates_gives_the_trim_thrusts(cp):
@@ -262,8 +262,8 @@ def test_bad_inputs_are_named(cp):
 
 
 def test_names_match_the_vectors(cp):
-    assert len(XC_NAMES) == 19 and len(UC_NAMES) == 16 and len(YC_NAMES) == 17
-    uc = [0.0] * 16
+    assert len(XC_NAMES) == 19 and len(UC_NAMES) == 17 and len(YC_NAMES) == 17
+    uc = [0.0] * len(UC_NAMES)
     uc[IUC["h"]] = 3.0
     xc = initial_controller_state(uc, cp)
     assert len(controller_update(0, xc, uc, cp)) == 19 and len(controller_output(0, xc, uc, cp)) == 17

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from eppo_blocks.controller.backstepping import adaptation_rate, lyapunov_V2
-from eppo_blocks.controller.law import IXC, UC_NAMES, control_law
+from eppo_blocks.controller.law import IXC, control_law, inputs_from
 from eppo_blocks.controller.closed_loop import (DESIGN_COMMANDS, DESIGN_S0, DESIGN_STATE_NAMES, simulate,
                                                 simulate_design_model, step_commands, true_lambda)
 from eppo_blocks.controller.params import ControllerParams, load_controller_params
@@ -86,7 +86,7 @@ def test_v2_non_increasing_while_the_projection_acts(coupled_theta):
 
 def _uc(s):
     meas = dict(zip(DESIGN_STATE_NAMES, s), x=0.0, y=0.0)
-    return [CLIMB[n] if n in CLIMB else meas[n] for n in UC_NAMES]
+    return inputs_from(CLIMB, meas)
 
 
 def test_v2_falls_overall_on_the_full_plant():
@@ -143,4 +143,4 @@ def test_kept_rotor_damping_only_adds_dissipation(coupled_theta, monkeypatch):
 
 def _uc_design(s):
     meas = dict(zip(DESIGN_STATE_NAMES, s), x=0.0, y=0.0)
-    return [DESIGN_COMMANDS[n] if n in DESIGN_COMMANDS else meas[n] for n in UC_NAMES]
+    return inputs_from(DESIGN_COMMANDS, meas)

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from eppo_blocks.controller.law import UC_NAMES, control_law, initial_controller_state
+from eppo_blocks.controller.law import MEASURED_NAMES, control_law, initial_controller_state
 from eppo_blocks.controller.params import load_controller_params
 from eppo_blocks.controller.rotor_inversion import body_velocity, nominal_torque
 from eppo_blocks.plant.dynamics import plant_output, rotor_state
@@ -87,8 +87,8 @@ def test_bumpless_start_at_forward_trim_commands_the_trim_tail_thrust(cp, plant,
     """With the estimates exact, the first command at a forward trim is the trim's tail thrust
     (the yaw balance N = 0 of the plant); with section 2's torque it is newtons off."""
     point = trim(plant, speed=speed, h=3.0)
-    y = dict(zip(UC_NAMES[4:], plant_output(0.0, point.x, point.u, plant)))
-    uc = [y["psi"], 0.0, speed, 0.0] + [y[k] for k in UC_NAMES[4:]]
+    y = dict(zip(MEASURED_NAMES, plant_output(0.0, point.x, point.u, plant)))
+    uc = [y["psi"], 0.0, speed, 0.0] + [y[k] for k in MEASURED_NAMES] + [0.0]      # side_speed_cmd 0
     m = plant.airframe.mass_empty + plant.payload.payload_mass
     _, Ixx, Iyy, Izz, _, _ = mass_properties(plant.airframe, plant.payload.payload_mass)
     exact = cp.replace_gains(Ixx_hat0=Ixx, Iyy_hat0=Iyy, Izz_hat0=Izz, m_hat0=m)

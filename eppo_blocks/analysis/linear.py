@@ -49,7 +49,7 @@ import control
 import numpy as np
 from scipy.optimize import least_squares
 
-from eppo_blocks.controller.law import LAMBDA_SLICE, UC_NAMES, XC_NAMES, YC_NAMES, controller_output, \
+from eppo_blocks.controller.law import LAMBDA_SLICE, UC_NAMES, XC_NAMES, YC_NAMES, controller_output, inputs_from, \
     controller_update, initial_controller_state
 from eppo_blocks.controller.params import ControllerParams
 from eppo_blocks.analysis.loop_margins import close_loops, closed_loop_matrix
@@ -194,7 +194,7 @@ def bumpless_start(plant: PlantParams, cp: ControllerParams, point: OperatingPoi
     tp = trim(plant, speed=point.speed_mps, heading=point.heading, h=point.altitude, payload=point.payload_kg)
     y = dict(zip(OUTPUT_NAMES, plant_output(0.0, tp.x, None, plant)))
     cmd = dict(zip(CL_INPUTS, commands_at(point)))
-    uc = [cmd[n] if n in cmd else y[n] for n in UC_NAMES]
+    uc = inputs_from(cmd, y)
     xc = initial_controller_state(uc, cp)
     xc[LAMBDA_SLICE] = point.estimates(plant)
     return tp.x.copy(), tp.u.copy(), xc
@@ -236,7 +236,7 @@ def closed_loop_equilibrium(plant: PlantParams, cp: ControllerParams, point: Ope
     x_plant, xc = x[:N_PLANT], x[N_PLANT:]
     y = dict(zip(OUTPUT_NAMES, plant_output(0.0, x_plant, None, plant)))
     cmd = dict(zip(CL_INPUTS, u))
-    uc = np.array([cmd[n] if n in cmd else y[n] for n in UC_NAMES])
+    uc = np.array(inputs_from(cmd, y))
     act = controller_output(0.0, xc, uc, {"controller": cp, "adapt": 0})[:4]
     u_plant = np.concatenate((act, u[3:]))
     return Equilibrium(x_plant, u_plant, xc, uc, u, worst, plant_output(0.0, x_plant, None, plant))

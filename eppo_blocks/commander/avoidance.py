@@ -12,6 +12,8 @@ Commands ([R6], the paper's "velocity change" form Vd = V + F)::
     psi_cmd = atan2(Vd_y, Vd_x)             (psi_nom when no horizontal force acts), wrapped to [-pi, pi)
     vh_cmd  = sat(vh_nom + sum_i F_h,i, -vh_down_max, vh_up_max)
     speed_cmd = nominal speed (cruise; slowing to 0 at the goal), 0 once the goal is reached
+    side_speed_cmd = 0 (the side speed across the heading is the safety layer's position hold at
+                     the goal, design.md section 3c; the paper's fields never command one)
 
 with psi_nom, vh_nom and the nominal speed from :mod:`eppo_blocks.commander.guidance`, and T, P the
 [R7] terms below. Which forces act where: improved field, tall obstacles horizontally and
@@ -74,7 +76,7 @@ from eppo_blocks.commander.obstacles import CLASS_NONE, CLASS_TALL, classify, si
 from eppo_blocks.commander.potential import ObstacleForce, improved_force, traditional_force
 
 INPUT_NAMES = ("x", "y", "h", "vx", "vy", "vh", "psi")
-OUTPUT_NAMES = ("psi_cmd", "vh_cmd", "speed_cmd", "spray_cmd", "dominant_index", "dominant_class", "clearance",
+OUTPUT_NAMES = ("psi_cmd", "vh_cmd", "speed_cmd", "side_speed_cmd", "spray_cmd", "dominant_index", "dominant_class", "clearance",
                 "violation", "force_x", "force_y", "force_h", "goal_distance", "goal_reached", "segment",
                 "cross_track")
 INTEGER_OUTPUTS = frozenset({"dominant_index", "dominant_class", "violation", "goal_reached", "segment"})
@@ -246,6 +248,7 @@ class AvoidanceCommanderBlock:
         clearance = min(clearances) if clearances else math.inf
         outputs = {
             "psi_cmd": wrap_angle(psi_cmd), "vh_cmd": vh_cmd, "speed_cmd": 0.0 if reached else gd.speed,
+            "side_speed_cmd": 0.0,                        # the paper's fields command no side speed
             "spray_cmd": 0.0 if reached else 1.0, "dominant_index": dominant,
             "dominant_class": self.classes[dominant] if dominant >= 0 else CLASS_NONE,
             "clearance": clearance, "violation": int(clearance < 0.0), "force_x": fx, "force_y": fy,

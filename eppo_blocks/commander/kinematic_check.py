@@ -3,7 +3,8 @@
 A point follows the commands exactly, first order: over each co-simulation step of length
 dt the commands computed from the measurements at the step's start are held, and
 
-    x' = speed_cmd cos(psi_cmd),  y' = speed_cmd sin(psi_cmd),  h' = vh_cmd
+    x' = speed_cmd cos(psi_cmd) - side_speed_cmd sin(psi_cmd),
+    y' = speed_cmd sin(psi_cmd) + side_speed_cmd cos(psi_cmd),  h' = vh_cmd
 
 integrated by one Euler step; the measured velocity is the velocity of the previous step
 (0 at the start). Time is t_k = t0 + k dt. This checks the fields and the guidance alone.
@@ -84,8 +85,10 @@ def fly_point(scenario: Scenario, method: str | None = None, stop_time: float | 
             break
         if k == n_steps:
             break
-        speed, psi = out["speed_cmd"], out["psi_cmd"]
+        speed, psi, side = out["speed_cmd"], out["psi_cmd"], out["side_speed_cmd"]
         vx, vy, vh = speed * math.cos(psi), speed * math.sin(psi), out["vh_cmd"]
+        if side != 0.0:                                  # the side speed across the heading (design.md 3c)
+            vx, vy = vx - side * math.sin(psi), vy + side * math.cos(psi)
         x, y, h = x + dt * vx, y + dt * vy, h + dt * vh
     data = np.array(rows)
     n_ob = len(scenario.obstacles)

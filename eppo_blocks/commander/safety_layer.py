@@ -29,7 +29,8 @@ parameters in models/safety.toml (:class:`~eppo_blocks.commander.safety_params.S
    and
    before the goal (v <= min(sqrt(2 goal_decel d), d / approach_time), d the remaining route length),
    both distances taken after the lag (d - ramp_lag |v|). After the goal: heading held, a drift
-   beyond goal_radius flown back at most min_speed.
+   beyond goal_radius flown back at most min_speed. At the goal (the capture's last metres and
+   after it) side_speed_cmd holds the position across the heading (:meth:`SafetyLayer._side_speed`).
 """
 from __future__ import annotations
 
@@ -49,6 +50,14 @@ if TYPE_CHECKING:
     from eppo_blocks.commander.avoidance import AvoidanceCommanderBlock
 
 _HOLD_SPEED = 1e-3    # m/s: below it the filtered velocity has no usable direction; hold the yaw command
+_SIDE_BISECTIONS = 12  # the side speed's fraction inside the barriers, to 1/4096 (_side_speed)
+
+
+def _within_barriers(constraints, psi: float, psi_cmd: float, speed: float, side: float) -> bool:
+    """[S1] whether speed e(phi) + side r(phi) meets every half-plane for phi on the arc psi -> psi_cmd:
+    it is the speed hypot(speed, side) along phi + atan2(side, speed) (:func:`heading_speed_limit`)."""
+    beta = math.atan2(side, speed)
+    return math.hypot(speed, side) <= heading_speed_limit(constraints, psi + beta, psi_cmd + beta)
 
 
 def _bounding_radius(ob) -> float:
@@ -138,7 +147,10 @@ class SafetyLayer:
         if capture:
             capture_psi = self._capture_heading(goal, gd)
             dgx, dgy = goal.bx - x, goal.by - y
-            speed_nom = self._capture_speed(gd.goal_distance, speed)
+            # the lag allowance counts the speed towards the goal only: a gust carrying the helicopter
+            # away from (or past) the goal must not silence the hold (design.md section 3c)
+            closing = max(0.0, (vx * dgx + vy * dgy) / gd.goal_distance) if gd.goal_distance > 0.0 else 0.0
+            speed_nom = self._capture_speed(gd.goal_distance, closing)
             bx, by = ((dgx / gd.goal_distance, dgy / gd.goal_distance) if gd.goal_distance > 0.0
                       else (math.cos(capture_psi), math.sin(capture_psi)))
         else:                             # on a resume leg the spray logic ramps the speed down before its end
@@ -186,8 +198,13 @@ class SafetyLayer:
         turn = max(-rate, min(rate, wrap_angle(target - psi_prev)))
         psi_cmd = wrap_angle(psi_prev + turn)
 
+        side_speed_cmd = 0.0
         if capture_heading or reached:
-            speed_cmd = self._capture_speed_along_heading(ux, uy, psi, psi_cmd, constraints, dist)
+            # at rest after the goal the hold makes up the estimate both ways: no braking left to misjudge
+            holding = reached and speed < s.turn_speed
+            speed_cmd = self._capture_speed_along_heading(ux, uy, psi, psi_cmd, constraints, dist, holding)
+            if reached or gd.goal_distance <= s.capture_lookahead:     # the line of sight steers before
+                side_speed_cmd = self._side_speed(goal, x, y, psi, psi_cmd, speed_cmd, constraints, dist)
         else:
             speed_cmd = self._speed_along_heading(ux, uy, speed_u, psi, psi_cmd, constraints)
         vh_cmd = min(max(max(gd.vh + fh, self._climb(x, y, h, vx, vy)), -c.vh_down_max), c.vh_up_max)
@@ -198,7 +215,8 @@ class SafetyLayer:
                 dominant = i
         clearance = min(clearances) if clearances else math.inf
         outputs = {
-            "psi_cmd": psi_cmd, "vh_cmd": vh_cmd, "speed_cmd": speed_cmd, "spray_cmd": 0.0 if reached else 1.0,
+            "psi_cmd": psi_cmd, "vh_cmd": vh_cmd, "speed_cmd": speed_cmd, "side_speed_cmd": side_speed_cmd,
+            "spray_cmd": 0.0 if reached else 1.0,
             "dominant_index": dominant,
             "dominant_class": block.classes[dominant] if dominant >= 0 else CLASS_NONE,
             "clearance": clearance, "violation": int(clearance < 0.0), "force_x": fx, "force_y": fy,
@@ -206,9 +224,11 @@ class SafetyLayer:
             "cross_track": gd.cross_track,
         }
         # the observer's memory: this step's measured velocity, the velocity realised by the command
-        # (speed_cmd along the heading) and the estimate
-        observer = ((vx, vy, speed_cmd * math.cos(psi), speed_cmd * math.sin(psi)) + dist
-                    if dt is not None else state.observer)
+        # (speed_cmd along the heading, side_speed_cmd across it) and the estimate
+        cx, cy = speed_cmd * math.cos(psi), speed_cmd * math.sin(psi)
+        if side_speed_cmd != 0.0:
+            cx, cy = cx - side_speed_cmd * math.sin(psi), cy + side_speed_cmd * math.cos(psi)
+        observer = (vx, vy, cx, cy) + dist if dt is not None else state.observer
         new_state = replace(state, segment=k, goal_reached=reached, side=0,
                             psi_cmd=psi_cmd if dt is not None else state.psi_cmd, observer=observer)
         return Evaluation(outputs, new_state, gd, forces, clearances)
@@ -245,22 +265,56 @@ class SafetyLayer:
         braking = math.sqrt(2.0 * s.goal_decel * max(0.0, goal_distance - s.ramp_lag * speed))
         return min(self.block.params.cruise_speed, braking, goal_distance / s.approach_time)
 
-    def _capture_speed_along_heading(self, ux, uy, psi, psi_cmd, constraints, dist) -> float:
+    def _capture_speed_along_heading(self, ux, uy, psi, psi_cmd, constraints, dist, holding=False) -> float:
         """[S5] the signed speed along the heading of the capture: u's projection on the heading,
         less the disturbance estimate's part along it times tau_lag (the compensation of a
         disturbance observer: commanding u - tau_lag d makes the lag model v' = (u - v) / tau_lag + d
         follow u; design.md section 3c), forwards or backwards (no turn round in hover), inside the
-        barriers for every heading the nose sweeps (forwards) or the reversed arc (backwards)."""
+        barriers for every heading the nose sweeps (forwards) or the reversed arc (backwards).
+        While braking only a push that carries the helicopter on is made up (the lag model is slower
+        than the loop, so its braking part would ask for more speed); ``holding`` (at rest after the
+        goal, below turn_speed) makes up the estimate both ways, as across the heading (_side_speed)."""
         ex, ey = math.cos(psi), math.sin(psi)
         cap = self.block.params.cruise_speed
         along = ux * ex + uy * ey
         push = dist[0] * ex + dist[1] * ey          # the estimate's part along the heading, towards u's sense
-        if along * push > 0.0:                      # only a push that carries on (past the goal) is made up
+        if holding or along * push > 0.0:           # braking, only a push that carries on (past the goal)
             along -= self.s.tau_lag * push
         along = max(-cap, min(cap, along))
         if along >= 0.0:
             return min(along, heading_speed_limit(constraints, psi, psi_cmd))
         return -min(-along, heading_speed_limit(constraints, psi + math.pi, psi_cmd + math.pi))
+
+    def _side_speed(self, goal, x, y, psi, psi_cmd, speed_cmd, constraints, dist) -> float:
+        """[S5] position hold across the heading at the goal (design.md section 3c): the goal's offset to
+        the right of the commanded heading over side_hold_time, less the disturbance estimate's part
+        across the heading times tau_lag (the observer's compensation, as along the heading, but both
+        ways: across the heading there is no braking for the lag model to misjudge), limited to
+        side_speed_max,
+
+            w = sat(((goal - p) . r(psi_cmd)) / side_hold_time - tau_lag d_hat . r(psi_cmd), side_speed_max),
+            r(psi) = (-sin psi, cos psi).
+
+        It acts within capture_lookahead of the goal and after the goal (the caller's test): farther out
+        the capture's heading points at the goal (the line of sight's look-ahead is the distance left) and
+        flies a lateral offset out; closer, braking and at rest with the heading held, it no longer can. [S1] The realised velocity speed_cmd e(phi) + w r(phi), phi anywhere on the
+        arc between the measured yaw and psi_cmd, is a speed m = hypot(speed_cmd, w) along phi + beta,
+        beta = atan2(w, speed_cmd): w is cut (bisection on its fraction) until m is within the barriers'
+        limit on that arc (:func:`heading_speed_limit`), which speed_cmd alone already meets, so the side
+        speed never relaxes a barrier."""
+        s = self.s
+        if s.side_speed_max <= 0.0:
+            return 0.0
+        right = -math.sin(psi_cmd) * (goal.bx - x) + math.cos(psi_cmd) * (goal.by - y)
+        push = -math.sin(psi_cmd) * dist[0] + math.cos(psi_cmd) * dist[1]      # the estimate's part across
+        w = max(-s.side_speed_max, min(s.side_speed_max, right / s.side_hold_time - s.tau_lag * push))
+        if w == 0.0 or not constraints or _within_barriers(constraints, psi, psi_cmd, speed_cmd, w):
+            return w
+        lo, hi = 0.0, 1.0
+        for _ in range(_SIDE_BISECTIONS):
+            mid = 0.5 * (lo + hi)
+            lo, hi = (mid, hi) if _within_barriers(constraints, psi, psi_cmd, speed_cmd, mid * w) else (lo, mid)
+        return lo * w
 
     def _speed_along_heading(self, ux, uy, speed_u, psi, psi_cmd, constraints) -> float:
         """[S1][S4] the signed speed along the heading that realises u best: u's projection on the

@@ -75,6 +75,11 @@ class SafetyConstants:
     capture_lookahead: float = param("m", "[S5] goal capture: least look-ahead of the line of sight to the last leg's "
                                      "line (the heading stays along the leg at the goal)", min=0.0, min_open=True,
                                      max=1e3)
+    side_hold_time: float = param("s", "[S5] position hold across the heading at the goal: side speed = the goal's "
+                                  "offset to the right of the commanded heading / side_hold_time", min=0.0,
+                                  min_open=True, max=100.0)
+    side_speed_max: float = param("m/s", "[S5] largest side speed of the position hold at the goal (0: no side "
+                                  "speed, the hold acts along the heading only)", min=0.0, max=10.0)
 
 
 SAFETY_NAMES = tuple(f.name for f in paramfile.fields_of(SafetyConstants))

@@ -17,7 +17,7 @@ from typing import Callable, Mapping
 
 import numpy as np
 
-from eppo_blocks.controller.law import UC_NAMES, YC_NAMES, ControllerBlock, initial_controller_state
+from eppo_blocks.controller.law import UC_NAMES, YC_NAMES, ControllerBlock, initial_controller_state, inputs_from
 from eppo_blocks.controller.params import ControllerParams, load_controller_params
 from eppo_blocks.plant.dynamics import OUTPUT_NAMES, advance, plant_output
 from eppo_blocks.plant.params import PlantParams, load_plant_params, mass_properties
@@ -54,7 +54,7 @@ def simulate(plant: PlantParams, controller: ControllerParams, commands: Command
         y = plant_output(0.0, x, None, plant)
         meas = dict(zip(OUTPUT_NAMES, y))
         cmd = commands(float(t[n]))
-        uc = [float(cmd[name]) if name in cmd else float(meas[name]) for name in UC_NAMES]
+        uc = inputs_from(cmd, meas)
         ucs.append(uc)
         xcs.append(block.state.copy() if block.state is not None else initial_controller_state(uc, controller))
         out = block.step(uc, step) if n < n_steps else block.outputs(uc)
@@ -117,7 +117,7 @@ def simulate_design_model(controller: ControllerParams, lam_true, commands: Mapp
 
     def uc_of(s):
         meas = dict(zip(DESIGN_STATE_NAMES, s), x=0.0, y=0.0)
-        return [float(commands[n]) if n in commands else float(meas[n]) for n in UC_NAMES]
+        return inputs_from(commands, meas)
 
     def rates(z):
         s, xc = z[:ns], z[ns:]

@@ -19,8 +19,10 @@ Controller state ``xc`` (:data:`XC_NAMES`)::
 
 Inputs ``uc`` (:data:`UC_NAMES`): psi_cmd (rad, wrapped), vh_cmd (m/s, up), speed_cmd (m/s),
 spray_on (0/1), then the plant's measured outputs x, y, h, vx, vy, vh, phi, theta, psi
-(integrated, not wrapped), p, q, r. Positions x, y are accepted and not used (the avoidance
-layer closes the position loop through its commands).
+(integrated, not wrapped), p, q, r, then side_speed_cmd (m/s, right-positive across the heading
+reference; the commander's position hold at the goal, design.md section 3c; default 0, which
+leaves the law bit for bit as without it: :data:`OPTIONAL_INPUTS`). Positions x, y are accepted
+and not used (the avoidance layer closes the position loop through its commands).
 
 Outputs (:data:`YC_NAMES`): Tm, Tt, delta_lon, delta_lat; the estimates; the tracking errors
 e_phi = phi - phi_d, e_theta = theta - theta_d, e_psi = wrap(psi - psi_d), e_z = h - z_d
@@ -54,8 +56,12 @@ from eppo_blocks.controller.rotor_inversion import RotorCommands, body_velocity,
 XC_NAMES = ("phi_d", "phi_d_rate", "theta_d", "theta_d_rate", "psi_d", "psi_d_rate", "z_d", "vh_d",
             "xi_phi", "xi_theta", "xi_psi", "xi_z", "eta_x", "eta_y",
             "Ixx_hat", "Iyy_hat", "Izz_hat", "Ixz_hat", "m_hat")
-UC_NAMES = ("psi_cmd", "vh_cmd", "speed_cmd", "spray_on",
-            "x", "y", "h", "vx", "vy", "vh", "phi", "theta", "psi", "p", "q", "r")
+COMMAND_NAMES = ("psi_cmd", "vh_cmd", "speed_cmd", "spray_on")
+MEASURED_NAMES = ("x", "y", "h", "vx", "vy", "vh", "phi", "theta", "psi", "p", "q", "r")
+#: Inputs added after the first sixteen, each with the value that leaves the law as it was (the FMU's
+#: start value): a host or a caller that does not give one gets it.
+OPTIONAL_INPUTS = {"side_speed_cmd": 0.0}
+UC_NAMES = COMMAND_NAMES + MEASURED_NAMES + tuple(OPTIONAL_INPUTS)
 YC_NAMES = ("Tm", "Tt", "delta_lon", "delta_lat", "Ixx_hat", "Iyy_hat", "Izz_hat", "Ixz_hat", "m_hat",
             "e_phi", "e_theta", "e_psi", "e_z", "e_vh", "e_speed", "e_heading", "saturated")
 IXC = {name: i for i, name in enumerate(XC_NAMES)}
@@ -137,10 +143,10 @@ def _law(xc: list[float], uc: list[float], cp: ControllerParams, adapt: bool):
      xi_phi, xi_theta, xi_psi, xi_z, eta_x, eta_y) = xc[:14]
     lam_hat = xc[14:19]
     m_hat = lam_hat[4]
-    psi_cmd, vh_cmd, speed_cmd, spray_on, _x, _y, h, vx, vy, vh, phi, theta, psi, p, q, r = uc
+    psi_cmd, vh_cmd, speed_cmd, spray_on, _x, _y, h, vx, vy, vh, phi, theta, psi, p, q, r, side_speed_cmd = uc
 
     # Outer loop: tilt demands and reference-filter accelerations (eppo_blocks.controller.outer_loop).
-    e_f, e_r = heading_frame_velocity_error(psi_d, speed_cmd, vx, vy, psi)
+    e_f, e_r = heading_frame_velocity_error(psi_d, speed_cmd, vx, vy, psi, side_speed_cmd)
     eta_f, eta_r = earth_to_heading(eta_x, eta_y, psi)          # earth-frame integral, resolved at the yaw
     phi_c, theta_c, eta_f_rate, eta_r_rate, tilt_limited = tilt_demands(e_f, e_r, eta_f, eta_r, m_hat, g, n)
     eta_x_rate, eta_y_rate = heading_to_earth(eta_f_rate, eta_r_rate, psi)
@@ -206,14 +212,34 @@ def discrete_step(xc: np.ndarray, xc_rate: np.ndarray, h: float, params: Control
 
 
 def input_vector(uc: Mapping[str, float] | Sequence[float]) -> list[float]:
-    """Inputs in UC_NAMES order from a mapping or a sequence; a missing or non-finite one is named."""
+    """Inputs in UC_NAMES order from a mapping or a sequence; a missing or non-finite one is named.
+    A mapping may leave out the :data:`OPTIONAL_INPUTS` (their defaults are taken)."""
     if type(uc) in (list, tuple):                       # the block's usual call: skip the ABC checks
         values = [float(v) for v in uc]
         if len(values) == len(UC_NAMES):
             total = sum(values)
             if total - total == 0.0:                    # all finite (inf - inf and nan - nan are nan)
                 return values
+    elif isinstance(uc, Mapping) and any(name not in uc for name in OPTIONAL_INPUTS):
+        uc = {**OPTIONAL_INPUTS, **uc}
     return checked_inputs(uc, UC_NAMES, "controller", ControllerInputError)
+
+
+def inputs_from(commands: Mapping[str, float], measured: Mapping[str, float]) -> list[float]:
+    """Inputs in UC_NAMES order: each from ``commands`` if given there, else from ``measured``,
+    else the default of an optional input (:data:`OPTIONAL_INPUTS`); any other missing one raises
+    KeyError naming it."""
+    out = []
+    for name in UC_NAMES:
+        if name in commands:
+            out.append(float(commands[name]))
+        elif name in measured:
+            out.append(float(measured[name]))
+        elif name in OPTIONAL_INPUTS:
+            out.append(OPTIONAL_INPUTS[name])
+        else:
+            raise KeyError(f"controller input {name!r} is neither a command nor a measurement given")
+    return out
 
 
 class ControllerBlock:

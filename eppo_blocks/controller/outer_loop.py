@@ -14,7 +14,8 @@ are known exactly (command-filtered backstepping; the filters are ours, [beyond 
 
 Tilt demands from the horizontal-velocity error (design.md section 4). The desired velocity is
 the cruise speed along the heading reference, v_d = speed_cmd [cos psi_d, sin psi_d], so the
-velocity turns with the nose. Its error e = v_d - v is resolved in the heading frame
+velocity turns with the nose, plus the side speed across it, side_speed_cmd [-sin psi_d, cos psi_d]
+(right-positive; the commander's position hold at the goal, design.md section 3c; 0 by default). Its error e = v_d - v is resolved in the heading frame
 (forward, right) of the measured yaw psi. The integral eta = (eta_x, eta_y) is kept in the
 earth frame (north, east) and resolved into the heading frame at every step,
 (eta_f, eta_r) = R(psi)^T eta: the bias it holds is mostly the tilt against the wind's drag,
@@ -61,10 +62,15 @@ def hover_bank_feedforward(m_hat: float, nominal) -> float:
 
 
 def heading_frame_velocity_error(psi_d: float, speed_cmd: float, vx: float, vy: float,
-                                 psi: float) -> tuple[float, float]:
-    """(e_f, e_r): error of v_d = speed_cmd [cos psi_d, sin psi_d] minus v, in the heading frame of psi."""
+                                 psi: float, side_speed_cmd: float = 0.0) -> tuple[float, float]:
+    """(e_f, e_r): error of v_d minus v, in the heading frame of psi, with
+    v_d = speed_cmd [cos psi_d, sin psi_d] + side_speed_cmd [-sin psi_d, cos psi_d] (design.md section 4:
+    the side speed is right-positive across the heading reference; 0 leaves the law as it was, bit for bit)."""
     ex = speed_cmd * math.cos(psi_d) - vx
     ey = speed_cmd * math.sin(psi_d) - vy
+    if side_speed_cmd != 0.0:            # skipped at 0: not even the sign of a zero changes
+        ex -= side_speed_cmd * math.sin(psi_d)
+        ey += side_speed_cmd * math.cos(psi_d)
     c, s = math.cos(psi), math.sin(psi)
     return c * ex + s * ey, -s * ex + c * ey
 

@@ -29,7 +29,7 @@ WIND_TO_PLANT = ("wind_x", "wind_y", "wind_h")
 PLANT_TO_COMMANDER = ("x", "y", "h", "vx", "vy", "vh", "psi")
 PLANT_TO_CONTROLLER = ("x", "y", "h", "vx", "vy", "vh", "phi", "theta", "psi", "p", "q", "r")
 COMMANDER_TO_CONTROLLER = (("psi_cmd", "psi_cmd"), ("vh_cmd", "vh_cmd"), ("speed_cmd", "speed_cmd"),
-                           ("spray_cmd", "spray_on"))
+                           ("side_speed_cmd", "side_speed_cmd"), ("spray_cmd", "spray_on"))
 CONTROLLER_TO_PLANT = ("Tm", "Tt", "delta_lon", "delta_lat")
 PROBES = {
     PLANT: ("a_flap", "b_flap", "mass", "payload"),
