@@ -33,6 +33,8 @@ from eppo_blocks.controller.law import UC_NAMES, XC_NAMES
 from eppo_blocks.plant.dynamics import INPUT_NAMES, OUTPUT_NAMES, STATE_NAMES
 
 LOOP_COMMANDS = COMMANDS[:3]           # psi_cmd, vh_cmd, speed_cmd (spray_on: nozzle shut, not in the loop)
+# side_speed_cmd is not a loop command here: the commander sets it only at the goal (design.md 3c), so on
+# the route it is 0 with zero derivative and the controller's input stays at its start value.
 
 
 @dataclass(frozen=True)
