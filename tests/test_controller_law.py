@@ -12,7 +12,7 @@ from eppo_blocks.controller.law import (IUC, IXC, UC_NAMES, XC_NAMES, YC_NAMES, 
                                     ControllerInputError, control_law, controller_output, controller_update,
                                     initial_controller_state)
 from eppo_blocks.controller.params import ControllerParams, load_controller_params, nominal_from_plant_sets
-from eppo_blocks.controller.outer_loop import hover_bank_feedforward, hover_tilt_feedforward, loaded_hub_heights
+from eppo_blocks.controller.outer_loop import hover_tilt_feedforward, loaded_hub_heights
 from eppo_blocks.plant.dynamics import initial_state, plant_output
 from eppo_blocks.plant.params import load_plant_params
 from eppo_blocks.controller.rotor_inversion import cyclic_from_flapping, inversion_rates, invert_forces_moments, rotor_commands
@@ -152,7 +152,6 @@ def test_hover_tilt_feedforward_is_the_plants_hover_trim(airframe_set, payload, 
     phi_ff, theta_ff = hover_tilt_feedforward(m, cp.nominal)
     assert phi_ff == pytest.approx(point.x[6], abs=1e-9)
     assert theta_ff == pytest.approx(point.x[7], abs=1e-9)
-    assert hover_bank_feedforward(m, cp.nominal) == phi_ff
     assert point.x[6] < -0.05                # a real bias (about -4 deg) that the feed-forward removes
     if changes.get("xm"):
         assert abs(point.x[7]) > 1e-3        # the hub offset pitches the trim: theta_ff is exercised
@@ -163,6 +162,27 @@ def test_hover_tilt_feedforward_is_the_plants_hover_trim(airframe_set, payload, 
     if payload > 0.0:
         empty_cg = dataclasses.replace(cp.nominal, tank_offset=0.0)
         assert abs(hover_tilt_feedforward(m, empty_cg)[0] - point.x[6]) > 1e-3
+
+
+@pytest.mark.parametrize("airframe_set, payload, changes", [
+    ("x-cell", 13.0, {"xm": 0.03, "ym": -0.02}),
+    ("r50", 4.0, {"xm": -0.02, "ym": 0.015}),
+])
+def test_law_demands_the_plants_trim_tilt_at_its_hover_trim(airframe_set, payload, changes):
+    """With the hub off the CG vertical the trim pitches (theta != 0): the control law at the plant's
+    own hover trim state, eta = 0 and no velocity error demands exactly that trim's bank and pitch,
+    so the sign with which theta_ff enters theta_c (design.md section 4.1) is checked in the law."""
+    plant, cp = _airframe_and_controller(airframe_set, payload, **changes)
+    point = trim(plant, h=3.0)
+    assert abs(point.x[7]) > 1e-3 and abs(point.x[6]) > 0.05      # both tilts are real biases
+    uc = _uc_at(point, plant, psi_cmd=float(point.x[8]))
+    assert uc[IUC["vx"]] == uc[IUC["vy"]] == 0.0                   # zero velocity error at speed_cmd = 0
+    xc = initial_controller_state(uc, cp)
+    xc[IXC["m_hat"]] = plant.airframe.mass_empty + payload
+    assert xc[IXC["eta_x"]] == xc[IXC["eta_y"]] == 0.0
+    res = control_law(xc, uc, cp)
+    assert res.theta_c == pytest.approx(point.x[7], abs=1e-9)
+    assert res.phi_c == pytest.approx(point.x[6], abs=1e-9)
 
 
 def _uc_at(point, plant, **commands):

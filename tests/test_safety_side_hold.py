@@ -151,6 +151,66 @@ def test_a_lateral_offset_at_the_goal_closes_with_the_hold_and_stays_without_it(
     assert _point_hold(_scenario(safety={"side_speed_max": 0.0}), 1.5) > 1.4
 
 
+def _point_in_disturbance(s, d, seconds=40.0, dt=0.02):
+    """A point at rest on the goal (goal reached, heading held north) with the commander's lag model and a
+    known constant disturbance d (m/s^2, north and east): v' = (u - v) / tau_lag + d (design.md 3c), u as in
+    :func:`_point_hold`. Returns its offset from the goal (north, east), the observer's estimate d_hat and
+    the last outputs."""
+    block = _at_goal(s)
+    tau = s.commander_params().safety_constants().tau_lag
+    x, y, vx, vy, psi = GOAL[0], GOAL[1], 0.0, 0.0, 0.0
+    for _ in range(int(round(seconds / dt))):
+        detail = block.evaluate_detail((x, y, 3.0, vx, vy, 0.0, psi), dt)
+        block.state = detail.state
+        out = detail.outputs
+        speed, side, psi = out["speed_cmd"], out["side_speed_cmd"], out["psi_cmd"]
+        ux = speed * math.cos(psi) - side * math.sin(psi)
+        uy = speed * math.sin(psi) + side * math.cos(psi)
+        x, y = x + dt * vx, y + dt * vy
+        vx, vy = vx + dt * ((ux - vx) / tau + d[0]), vy + dt * ((uy - vy) / tau + d[1])
+    return (x - GOAL[0], y - GOAL[1]), tuple(block.state.observer[4:6]), out
+
+
+# Without the observer's compensation the P holds settle where the command balances the push: the offset
+# gain / position gain, tau_lag d T (T = side_hold_time across, approach_time along; 2 * 0.3 * 1.5 = 0.9 m).
+PUSH = 0.3
+
+
+def test_a_constant_push_across_the_heading_is_made_up_by_the_side_speed():
+    s = _scenario()
+    k = s.commander_params().safety_constants()
+    uncompensated = k.tau_lag * PUSH * k.side_hold_time
+    assert uncompensated == pytest.approx(0.9)
+    (north, east), d_hat, out = _point_in_disturbance(s, (0.0, PUSH))
+    assert out["goal_reached"] == 1 and out["psi_cmd"] == 0.0          # heading held north: east is right
+    assert abs(east) < 0.05 * uncompensated, east                       # -tau_lag d_hat . r in the side speed
+    assert abs(north) < 0.02
+    assert out["side_speed_cmd"] == pytest.approx(-k.tau_lag * PUSH, rel=0.02)
+
+
+def test_the_observer_counts_the_side_speed_in_the_velocity_it_commanded():
+    # the estimate is the push itself: had the observer's memory left the side speed out of the
+    # commanded velocity, the side speed would count as a push (and the steady estimate would be 0)
+    (_, east), d_hat, out = _point_in_disturbance(_scenario(), (0.0, PUSH))
+    assert abs(out["side_speed_cmd"]) > 0.5                             # the side speed is acting
+    assert d_hat == pytest.approx((0.0, PUSH), abs=0.01 * PUSH)
+
+
+def test_at_rest_after_the_goal_a_push_along_the_heading_is_made_up_both_ways():
+    s = _scenario()
+    k = s.commander_params().safety_constants()
+    uncompensated = k.tau_lag * PUSH * k.approach_time
+    assert uncompensated == pytest.approx(0.9)
+    for sign in (1.0, -1.0):            # pushed forwards (past the goal) and backwards
+        (north, east), d_hat, out = _point_in_disturbance(s, (sign * PUSH, 0.0))
+        assert d_hat == pytest.approx((sign * PUSH, 0.0), abs=0.01 * PUSH)
+        # while braking only a push that carries on is made up: the point would drift on until the capture's
+        # command towards the goal (distance / approach_time) balances the push; holding makes it up
+        assert abs(north) < 0.05 * uncompensated, (sign, north)
+        assert out["speed_cmd"] == pytest.approx(-sign * k.tau_lag * PUSH, rel=0.02)
+        assert abs(east) < 0.02
+
+
 def test_the_side_speed_never_leaves_a_barrier_half_plane_near_an_obstacle():
     # a tall cylinder east of the goal (its area 3.2 m from it, outside the 3 m waypoint margin): near the goal the barrier binds for
     # motion towards it

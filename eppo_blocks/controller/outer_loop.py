@@ -61,8 +61,9 @@ def clip(value: float, limit: float) -> float:
     return min(max(value, -limit), limit)
 
 
-#: Fixed-point sweeps of the hover trim (module docstring): from Tm = m_hat g the bank is within
-#: 1e-12 rad of the converged trim after 4 (tests/test_controller_law.py).
+#: Fixed-point sweeps of the hover trim (module docstring): from Tm = m_hat g, after 4 the bank and
+#: pitch are within 4e-12 rad of the plant's trim (solved apart, residual <= 1e-10) in the cases of
+#: tests/test_controller_law.py, which asserts 1e-9 (design.md section 4.1).
 HOVER_TRIM_SWEEPS = 4
 
 
@@ -92,11 +93,6 @@ def hover_tilt_feedforward(m_hat: float, nominal) -> tuple[float, float]:
         fx, fy, fz = -Tm * sin(a), Tm * sin(b) + sigma * Tt, -Tm * cos(a) * cos(b)
         Tm = Tm * weight / math.sqrt(fx * fx + fy * fy + fz * fz)
     return math.atan2(-fy, -fz), math.atan2(fx, math.sqrt(fy * fy + fz * fz))
-
-
-def hover_bank_feedforward(m_hat: float, nominal) -> float:
-    """phi_ff of :func:`hover_tilt_feedforward`: the hover trim's bank at m_hat."""
-    return hover_tilt_feedforward(m_hat, nominal)[0]
 
 
 def heading_frame_velocity_error(psi_d: float, speed_cmd: float, vx: float, vy: float,
