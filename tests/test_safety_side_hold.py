@@ -10,8 +10,12 @@
   side_speed_max; a point with the commander's lag model closes a 1.5 m offset with the hold and keeps it
   without (side_speed_max = 0: the hold along the heading alone cannot); the paper's fields command
   none; near an obstacle the side speed never leaves a barrier's half-plane.
-* Closed loop in seeded Dryden turbulence (W20 = 30, 5 m/s headwind), hovering 60 s at the goal:
-  within 1 m of the goal with the hold; more than 2 m across the heading without it.
+* Closed loop in seeded Dryden turbulence (W20 = 30, 5 m/s headwind), hovering 60 s at the goal, one
+  seed: within 1 m of the goal with the hold; more than 2 m across the heading without it (other seeds
+  exceed 1 m: design.md section 3c, Known limits).
+* Point model with a known constant push d (v' = (u - v) / tau_lag + d): the side speed's compensation
+  -tau_lag d_hat . r, the observer's memory of the side speed, and the compensation both ways along
+  the heading at rest after the goal each remove the offset tau_lag d T a P hold alone would keep.
 """
 import dataclasses
 import math
@@ -24,8 +28,8 @@ from eppo_blocks.commander.avoidance import AvoidanceCommanderBlock
 from eppo_blocks.commander.params import SCENARIO_METHODS
 from eppo_blocks.commander.safety_layer import _within_barriers
 from eppo_blocks.controller.closed_loop import constant_commands, simulate
-from eppo_blocks.controller.law import (IUC, UC_NAMES, ControllerBlock, control_law, initial_controller_state,
-                                        input_vector)
+from eppo_blocks.controller.law import (IUC, UC_NAMES, ControllerBlock, ControllerInputError, control_law,
+                                        initial_controller_state, input_vector)
 from eppo_blocks.controller.outer_loop import heading_frame_velocity_error
 from eppo_blocks.controller.params import load_controller_params
 from eppo_blocks.plant.params import load_plant_params
@@ -72,6 +76,8 @@ def test_the_controller_without_the_input_is_the_controller_with_it_at_zero():
     assert "side_speed_cmd" not in named                     # what an older host gives
     u = input_vector(named)
     assert u[IUC["side_speed_cmd"]] == 0.0 and len(u) == len(UC_NAMES)
+    with pytest.raises(ControllerInputError, match=r"17 inputs .*side_speed_cmd.*got 16"):
+        input_vector(u[:16])                                 # only a mapping may leave it out
     a, b = ControllerBlock(cp), ControllerBlock(cp)
     for _ in range(20):
         assert a.step(named, 0.02) == b.step(u, 0.02)
@@ -130,19 +136,8 @@ def _point_hold(s, offset, seconds=15.0, dt=0.02):
     """A point with the commander's own model of the closed loop, v' = (u - v) / tau_lag (design.md 3c),
     u = speed_cmd e(psi_cmd) + side_speed_cmd r(psi_cmd), its heading the command, from rest at
     ``offset`` (m, east) from the goal, the goal already reached; its distance from the goal at the end."""
-    block = _at_goal(s)
-    tau = s.commander_params().safety_constants().tau_lag
-    x, y, vx, vy, psi = GOAL[0], GOAL[1] + offset, 0.0, 0.0, 0.0
-    for _ in range(int(round(seconds / dt))):
-        detail = block.evaluate_detail((x, y, 3.0, vx, vy, 0.0, psi), dt)
-        block.state = detail.state
-        out = detail.outputs
-        speed, side, psi = out["speed_cmd"], out["side_speed_cmd"], out["psi_cmd"]
-        ux = speed * math.cos(psi) - side * math.sin(psi)
-        uy = speed * math.sin(psi) + side * math.cos(psi)
-        x, y = x + dt * vx, y + dt * vy
-        vx, vy = vx + dt * (ux - vx) / tau, vy + dt * (uy - vy) / tau
-    return math.hypot(x - GOAL[0], y - GOAL[1])
+    (north, east), _, _ = _point_in_disturbance(s, (0.0, 0.0), seconds, dt, offset)
+    return math.hypot(north, east)
 
 
 def test_a_lateral_offset_at_the_goal_closes_with_the_hold_and_stays_without_it():
@@ -151,14 +146,14 @@ def test_a_lateral_offset_at_the_goal_closes_with_the_hold_and_stays_without_it(
     assert _point_hold(_scenario(safety={"side_speed_max": 0.0}), 1.5) > 1.4
 
 
-def _point_in_disturbance(s, d, seconds=40.0, dt=0.02):
-    """A point at rest on the goal (goal reached, heading held north) with the commander's lag model and a
-    known constant disturbance d (m/s^2, north and east): v' = (u - v) / tau_lag + d (design.md 3c), u as in
-    :func:`_point_hold`. Returns its offset from the goal (north, east), the observer's estimate d_hat and
-    the last outputs."""
+def _point_in_disturbance(s, d, seconds=40.0, dt=0.02, offset=0.0):
+    """A point at rest ``offset`` (m) east of the goal (goal reached, heading held north) with the
+    commander's lag model and a known constant disturbance d (m/s^2, north and east): v' = (u - v) /
+    tau_lag + d (design.md 3c), u as in :func:`_point_hold`. Returns its offset from the goal (north,
+    east) at the end, the observer's estimate d_hat and the last outputs."""
     block = _at_goal(s)
     tau = s.commander_params().safety_constants().tau_lag
-    x, y, vx, vy, psi = GOAL[0], GOAL[1], 0.0, 0.0, 0.0
+    x, y, vx, vy, psi = GOAL[0], GOAL[1] + offset, 0.0, 0.0, 0.0
     for _ in range(int(round(seconds / dt))):
         detail = block.evaluate_detail((x, y, 3.0, vx, vy, 0.0, psi), dt)
         block.state = detail.state
@@ -251,7 +246,10 @@ def _turbulent_hover(safety=None):
     return float(np.max(np.hypot(dx, dy))), float(np.max(np.abs(dy)))
 
 
-def test_turbulent_hover_at_the_goal_stays_within_a_metre_with_the_hold():
+def test_turbulent_hover_at_the_goal_one_seed_stays_within_a_metre_with_the_hold():
+    """One seed (7, wind from the north): 0.75 m with the hold, 3.7 m across without. Not a bound for every
+    seed: design.md section 3c, Known limits, reports four seeds and wind directions at 0.66, 0.75, 1.50 and
+    1.09 m (two over 1 m; the excursions left are single gusts along the heading)."""
     held, _ = _turbulent_hover()
     _, across = _turbulent_hover({"side_speed_max": 0.0})
     assert held < 1.0, held

@@ -387,7 +387,8 @@ class SafetyLayer:
         """[S1][S5] disturbance observer of the lag model v' = (u - v) / tau_lag + d (design.md section 3c).
 
         The residual r = (v_k - v_{k-1}) / dt - (u_{k-1} - v_{k-1}) / tau_lag (u_{k-1} the velocity the
-        last command asked for: speed_cmd along the heading) is what the model misses: wind acting
+        last command asked for: u_k = speed_cmd_k e(psi_k) + side_speed_cmd_k r(psi_k), e(psi) = (cos psi,
+        sin psi), r(psi) = (-sin psi, cos psi), psi the measured yaw) is what the model misses: wind acting
         while the velocity loop's integral re-settles (after a turn, a speed change), model mismatch.
         d_k = d_{k-1} + dt / (observer_time + dt) (r - d_{k-1}) (a first-order low-pass, backward Euler:
         a disturbance observer, Ohishi et al. 1987, Chen et al. 2016). (0, 0) before the first step or

@@ -26,8 +26,10 @@ and not used (the avoidance layer closes the position loop through its commands)
 
 Outputs (:data:`YC_NAMES`): Tm, Tt, delta_lon, delta_lat; the estimates; the tracking errors
 e_phi = phi - phi_d, e_theta = theta - theta_d, e_psi = wrap(psi - psi_d), e_z = h - z_d
-(delta1, against the internal references), e_vh = vh - vh_cmd, e_speed = |v_xy| - speed_cmd,
-e_heading = wrap(psi - psi_cmd) (against the raw commands); saturated (1 when a limit of
+(delta1, against the internal references), e_vh = vh - vh_cmd, e_speed = |v_xy| - speed_cmd
+(side_speed_cmd is not in it, and speed_cmd is signed, negative backwards: the speed error only for
+forward flight without side speed; hypot(speed_cmd, side_speed_cmd) would change it for a negative
+speed_cmd), e_heading = wrap(psi - psi_cmd) (against the raw commands); saturated (1 when a limit of
 step 3 acted).
 
 State derivative: the reference filters and velocity integrals of :mod:`eppo_blocks.controller.outer_loop`;
