@@ -11,8 +11,9 @@ import textwrap
 import pytest
 
 from models import MODELS_DIR
-from orchestrator.studies.batch.free_time import (FREE_STOP_FACTOR, FREE_STOP_PAD, detour_time, fair_columns,
-                                                 free_spec, mission_key)
+from orchestrator.studies.batch.free_time import (FREE_STOP_FACTOR, FREE_STOP_PAD, PLANNED_PREFIX, detour_time,
+                                                 fair_columns, free_spec, mission_key, planned_free_spec, planned_key,
+                                                 planned_route)
 from orchestrator.studies.batch.study import load_study, plan_study
 
 LIB = MODELS_DIR / "scenarios"
@@ -58,39 +59,80 @@ def test_detour_allowance_is_the_planned_route_s_extra_length(plan):
 
 
 def test_fair_ratio(plan):
-    free = {mission_key(plan.runs[0]): {"free_time_s": 100.0, "reached": True, "detour_s": 12.0}}
-    rows = [{"run_id": plan.runs[0].run_id, "time_to_goal_s": 172.0},
+    """detour_s = planned-route flight - obstacle-free flight; both readings of the criterion."""
+    wall = plan.runs[0]
+    free = {mission_key(wall): {"free_time_s": 100.0, "reached": True},
+            planned_key(wall): {"planned_time_s": 130.0, "reached": True, "detour_length_s": 12.0}}
+    rows = [{"run_id": wall.run_id, "time_to_goal_s": 172.0},
             {"run_id": plan.runs[1].run_id, "time_to_goal_s": None},
             {"run_id": plan.runs[3].run_id, "time_to_goal_s": 90.0}]           # another mission: unknown
     fair_columns(plan, rows, free)
-    assert rows[0]["fair_time_ratio"] == pytest.approx((172.0 - 12.0) / 100.0)
-    assert rows[0]["free_time_s"] == 100.0 and rows[0]["detour_s"] == 12.0
-    assert rows[1]["fair_time_ratio"] is None
+    assert rows[0]["fair_time_ratio"] == pytest.approx((172.0 - 30.0) / 100.0)
+    assert rows[0]["allowance_time_ratio"] == pytest.approx(172.0 / 130.0)
+    assert rows[0]["free_time_s"] == 100.0 and rows[0]["detour_s"] == pytest.approx(30.0)
+    assert rows[0]["planned_free_time_s"] == 130.0 and rows[0]["detour_length_s"] == 12.0
+    assert rows[1]["fair_time_ratio"] is None and rows[1]["detour_s"] == pytest.approx(30.0)   # same field
     assert rows[2]["fair_time_ratio"] is None and rows[2]["free_time_s"] is None
+    # a planned flight that did not reach the goal: no allowance, no fair ratio (never a guess)
+    free[planned_key(wall)] = {"reached": False, "run_id": "planned_x", "error": "boom"}
+    rows = [{"run_id": wall.run_id, "time_to_goal_s": 172.0}]
+    fair_columns(plan, rows, free)
+    assert rows[0]["detour_s"] is None and rows[0]["fair_time_ratio"] is None
+    # a planned flight faster than the obstacle-free one gives no negative allowance
+    free[planned_key(wall)] = {"planned_time_s": 95.0, "reached": True, "detour_length_s": 12.0}
+    rows = [{"run_id": wall.run_id, "time_to_goal_s": 160.0}]
+    fair_columns(plan, rows, free)
+    assert rows[0]["detour_s"] == 0.0 and rows[0]["fair_time_ratio"] == pytest.approx(1.6)
+
+
+def test_planned_flight_flies_the_plan_without_obstacles(plan):
+    wall = plan.runs[0]
+    route = planned_route(wall)
+    assert len(route) > len(wall.scenario.route)                  # the wall is flown round
+    spec = planned_free_spec(wall, 4)
+    s = spec.scenario
+    assert spec.index == 4 and spec.run_id == f"planned_{wall.run_id}" and spec.trace_interval is None
+    assert s.obstacles == () and s.method == "shipped" and s.route == route and spec.wind == wall.wind
+    length = sum(math.hypot(b[0] - a[0], b[1] - a[1]) for a, b in zip(route[:-1], route[1:]))
+    assert s.stop_time >= FREE_STOP_FACTOR * length / s.cruise_speed + FREE_STOP_PAD - 1.0
+    # the key is the field's, not the mission's: the same mission without its wall has another plan
+    bare = dataclasses.replace(wall, scenario=wall.scenario.with_changes(obstacles=(), obstacle_names=()))
+    assert mission_key(bare) == mission_key(wall)
+    assert planned_key(bare) != planned_key(wall) and planned_key(wall).startswith(PLANNED_PREFIX)
+    assert planned_key(plan.runs[1]) == planned_key(wall)         # every method of the field shares it
 
 
 class _FakeExecutor:
-    """Stands in for the flights: every obstacle-free flight 'reaches' the goal at 50 s."""
+    """Stands in for the flights: every flight 'reaches' the goal at route length / cruise + 10 s."""
 
     def __init__(self):
         self.specs = []
 
     def run(self, specs, source):
         from types import SimpleNamespace
-        self.specs = list(specs)
-        for spec in self.specs:
+        self.specs += list(specs)
+        for spec in specs:
+            r, v = spec.scenario.route, spec.scenario.cruise_speed
+            t = 10.0 + sum(math.hypot(b[0] - a[0], b[1] - a[1]) for a, b in zip(r[:-1], r[1:])) / v
             yield SimpleNamespace(index=spec.index, run_id=spec.run_id,
-                                  row={"status": "ok", "time_to_goal_s": 50.0, "reached_goal": True})
+                                  row={"status": "ok", "time_to_goal_s": t, "reached_goal": True})
 
 
-def test_cached_detour_is_the_mission_s_not_the_obstacle_free_flight_s(plan, tmp_path):
-    """The cache's detour comes from the mission's field (a thin wall: > 0.5 s), although the flight
-    it caches has no obstacles (whose own planned detour is 0)."""
+def test_cached_detour_is_the_planned_route_s_flight(plan, tmp_path):
+    """The allowance is the planned route's flight (with the wall's detour) less the obstacle-free
+    flight; both flown without obstacles, once per mission and once per planned route."""
     from orchestrator.studies.batch.free_time import obstacle_free_times
     executor = _FakeExecutor()
     cache = obstacle_free_times(plan, tmp_path, executor, None, log=lambda *_: None)
     assert all(spec.scenario.obstacles == () for spec in executor.specs)
     wall = plan.runs[0]
-    entry = cache[mission_key(wall)]
-    assert entry["detour_s"] == pytest.approx(detour_time(wall)) and entry["detour_s"] > 0.5
-    assert detour_time(free_spec(wall, 0)) == 0.0
+    flown = {spec.run_id for spec in executor.specs}
+    assert f"free_{wall.run_id}" in flown and f"planned_{wall.run_id}" in flown
+    assert sum(1 for r in flown if r.startswith("planned_")) <= 2    # one per field, not per method
+    rows = [{"run_id": spec.run_id, "time_to_goal_s": 100.0} for spec in plan.runs]
+    fair_columns(plan, rows, cache)
+    assert rows[0]["detour_s"] == pytest.approx(detour_time(wall)) and rows[0]["detour_s"] > 0.5
+    assert rows[0]["detour_length_s"] == pytest.approx(detour_time(wall))
+    # a second call flies nothing (the cache)
+    again = _FakeExecutor()
+    assert obstacle_free_times(plan, tmp_path, again, None, log=lambda *_: None) == cache and again.specs == []

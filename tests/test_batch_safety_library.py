@@ -130,8 +130,12 @@ def test_a_short_library_study_runs_through_eppo_batch_with_the_safety_report(fm
         assert text in report
     # the fair time criterion's reference: one obstacle-free flight per mission (3 missions, 2 methods)
     free = json.loads((out / "free_times.json").read_text())
-    assert len(free) == 3 and all(v["reached"] and v["free_time_s"] > 0.0 and v["detour_s"] >= 0.0
-                                  for v in free.values())
+    missions = {k: v for k, v in free.items() if not k.startswith("planned:")}
+    assert len(missions) == 3 and all(v["reached"] and v["free_time_s"] > 0.0 for v in missions.values())
+    planned = [v for k, v in free.items() if k.startswith("planned:")]
+    # one per field; each flown (with a detour: at least as long as the obstacle-free flight) or the route itself
+    assert len(planned) == 3 and all(("same_as" in v) or (v["reached"] and v["planned_time_s"] > 0.0)
+                                     for v in planned)
     plan_views = sorted(p.name for p in (out / "figures").glob("safety_sample_*.png"))
     worst = stats["worst_field"]["sample"]
     assert plan_views == [f"safety_sample_{s:04d}.png" for s in range(3) if s != worst]

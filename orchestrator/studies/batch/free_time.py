@@ -7,16 +7,28 @@ long enough to reach the goal (``FREE_STOP_FACTOR`` x route / cruise + ``FREE_ST
 start from hover, its corner and goal ramps and the wind are then in the reference, which the
 route length at cruise speed (``nominal_time_s``) leaves out.
 
-The criterion (the safety requirements, design.md section 3b): ``time_to_goal <= max_time_ratio x
-free_time + detour_s``, where ``detour_s`` = (length of the shipped commander's planned route
-round the tall obstacles - the route's length) / cruise speed: the detour the field's geometry
-asks for, the same for every method of the mission. Reported as
+The detour allowance is the detour's *flown* time (design.md section 3c, "The time criterion"):
+the shipped commander's planned route round the mission's tall obstacles (its waypoints, the
+route planner of eppo_blocks/commander/route_planner.py) is flown once more as the route, also
+without obstacles, by the same commander in the same wind::
+
+    detour_s = planned_free_time - free_time          (0 where the plan is the route itself)
+
+so the detour's corners, its reversals at route points in pockets and its ramps are counted as
+the commander flies them at speed, while every slow-down the obstacles cause in flight (barrier
+filter, reactive field, waiting in a gap) is not. The criterion: ``time_to_goal <=
+max_time_ratio x free_time + detour_s``, reported as
 
     fair_time_ratio = (time_to_goal - detour_s) / free_time      (the criterion: <= max_time_ratio)
+    allowance_time_ratio = time_to_goal / (free_time + detour_s) (the other reading, beside it)
 
-Each obstacle-free flight is flown once per mission (the methods of a paired design share it)
-and cached in ``DIR/free_times.json`` by a digest of everything that determines it, so that a
-resumed study or a second report does not fly it again; the flights are deterministic.
+``detour_length_s`` = (planned route length - route length) / cruise speed, the allowance used
+before, is kept beside it.
+
+Each obstacle-free flight is flown once per mission (the methods of a paired design share it) and
+each planned-route flight once per planned route; both are cached in ``DIR/free_times.json`` by a
+digest of everything that determines them, so that a resumed study or a second report does not
+fly them again; the flights are deterministic.
 """
 from __future__ import annotations
 
@@ -27,25 +39,28 @@ import math
 from pathlib import Path
 
 from orchestrator.flight.metrics import nominal_time
+from orchestrator.studies.batch.fields import route_length
 from orchestrator.studies.batch.fields_hard import planned_detour_length
 from orchestrator.studies.batch.study import Plan, RunSpec
 
 FREE_FILE = "free_times.json"
 FREE_STOP_FACTOR = 3.0      # stop time of an obstacle-free flight: 3 x route / cruise + 60 s (always reached)
 FREE_STOP_PAD = 60.0
+PLANNED_PREFIX = "planned:"  # cache keys of the planned-route flights (the mission keys have none)
 
 
-def free_scenario(spec: RunSpec):
-    """The run's scenario without obstacles, flown by the shipped commander, with a long stop time."""
+def free_scenario(spec: RunSpec, route=None):
+    """The run's scenario without obstacles, flown by the shipped commander, with a long stop time;
+    ``route``: fly these waypoints instead of the mission's route (the planned route)."""
     s = spec.scenario
-    stop = math.ceil(FREE_STOP_FACTOR * nominal_time(s.route, s.cruise_speed) + FREE_STOP_PAD)
+    route = tuple(s.route) if route is None else tuple(route)
+    stop = math.ceil(FREE_STOP_FACTOR * nominal_time(route, s.cruise_speed) + FREE_STOP_PAD)
     return s.with_changes(obstacles=(), obstacle_names=(), method="shipped", stop_time=float(max(stop, s.stop_time)),
-                          name=f"{s.name}_free")
+                          route=route, name=f"{s.name}_free")
 
 
-def mission_key(spec: RunSpec) -> str:
-    """SHA-256 of what determines the obstacle-free flight of ``spec`` (not its obstacles or method)."""
-    s = dataclasses.asdict(free_scenario(spec))
+def _digest(spec: RunSpec, scenario) -> str:
+    s = dataclasses.asdict(scenario)
     for k in ("origin", "name", "description"):
         s.pop(k, None)
     overrides = {comp: {k: v for k, v in values.items() if k != "safety_layer"}
@@ -54,16 +69,43 @@ def mission_key(spec: RunSpec) -> str:
     return hashlib.sha256(json.dumps(item, sort_keys=True, default=repr).encode()).hexdigest()
 
 
-def free_spec(spec: RunSpec, index: int) -> RunSpec:
-    """The obstacle-free run of ``spec``'s mission (run id ``free_<run id>``, no trace)."""
+def mission_key(spec: RunSpec) -> str:
+    """SHA-256 of what determines the obstacle-free flight of ``spec`` (not its obstacles or method)."""
+    return _digest(spec, free_scenario(spec))
+
+
+def planned_route(spec: RunSpec) -> tuple[tuple[float, float], ...]:
+    """The shipped commander's planned waypoints for the run's field (the same for every method)."""
+    from eppo_blocks.commander.avoidance import AvoidanceCommanderBlock
+    s = spec.scenario.with_changes(method="shipped")
+    return tuple(tuple(map(float, w)) for w in AvoidanceCommanderBlock(s.commander_params()).safety_layer.plan.waypoints)
+
+
+def planned_key(spec: RunSpec, route=None) -> str:
+    """Cache key of the planned-route flight of ``spec``'s field (``PLANNED_PREFIX`` + SHA-256)."""
+    return PLANNED_PREFIX + _digest(spec, free_scenario(spec, planned_route(spec) if route is None else route))
+
+
+def _spec(spec: RunSpec, index: int, route, prefix: str) -> RunSpec:
     overrides = {comp: {k: v for k, v in values.items() if k != "safety_layer"}
                  for comp, values in spec.overrides.items()}
-    return dataclasses.replace(spec, index=index, run_id=f"free_{spec.run_id}", scenario=free_scenario(spec),
+    return dataclasses.replace(spec, index=index, run_id=f"{prefix}_{spec.run_id}", scenario=free_scenario(spec, route),
                                overrides=overrides, trace_interval=None, factors={}, columns={})
 
 
+def free_spec(spec: RunSpec, index: int) -> RunSpec:
+    """The obstacle-free run of ``spec``'s mission (run id ``free_<run id>``, no trace)."""
+    return _spec(spec, index, None, "free")
+
+
+def planned_free_spec(spec: RunSpec, index: int, route=None) -> RunSpec:
+    """The planned route of ``spec``'s field flown as the route without obstacles (run id ``planned_<run id>``)."""
+    return _spec(spec, index, planned_route(spec) if route is None else route, "planned")
+
+
 def detour_time(spec: RunSpec) -> float:
-    """(planned route length of the shipped commander - route length) / cruise speed, s (module docstring)."""
+    """(planned route length of the shipped commander - route length) / cruise speed, s: the detour at
+    cruise speed (``detour_length_s``, reported beside the flown allowance; module docstring)."""
     return planned_detour_length(spec.scenario) / spec.scenario.cruise_speed
 
 
@@ -72,33 +114,57 @@ def load_free_times(out: Path | str) -> dict:
     return json.loads(path.read_text()) if path.is_file() else {}
 
 
+def _fly(executor, source, pending: dict, cache: dict, log, name: str, what: str) -> dict:
+    """Fly ``pending`` {key: spec}; returns {key: row} of the flights that completed (a failed one is
+    logged and recorded in ``cache`` with its error, never raised)."""
+    if not pending:
+        return {}
+    log(f"{name}: {len(pending)} {what} (cached in {FREE_FILE})")
+    keys, done = list(pending), {}
+    for outcome in executor.run(list(pending.values()), source):
+        key, row = keys[outcome.index], outcome.row
+        if row.get("status") != "ok":         # recorded, not raised: the study's own runs are kept
+            log(f"{name}: {what[:-1] if what.endswith('s') else what} {outcome.run_id} failed: {row.get('error')}")
+            cache[key] = {"reached": False, "run_id": outcome.run_id, "error": row.get("error")}
+            continue
+        done[key] = dict(row, run_id=outcome.run_id)
+    return done
+
+
 def obstacle_free_times(plan: Plan, out: Path | str, executor, source, log=print) -> dict:
-    """Fly (on ``executor``) the obstacle-free flight of every mission not yet in ``DIR/free_times.json``;
-    returns {mission key: {"free_time_s", "detour_s", "reached", "run_id"}} and writes the file. A failed
-    flight is recorded with its ``error`` (its missions then have no fair ratio), never raised."""
+    """Fly (on ``executor``) the obstacle-free flight of every mission and the planned-route flight of
+    every field not yet in ``DIR/free_times.json``; returns the cache and writes it:
+    {mission key: {"free_time_s", "reached", "run_id"}, planned key: {"planned_time_s", "reached",
+    "detour_length_s", "run_id"}}. A failed flight is recorded with its ``error`` (its runs then
+    have no fair ratio), never raised."""
     out = Path(out)
     cache = load_free_times(out)
-    pending: dict[str, RunSpec] = {}
-    missions: dict[str, RunSpec] = {}           # a run of each mission, with its obstacles (for the detour)
+    free_pending: dict[str, RunSpec] = {}
+    planned_pending: dict[str, RunSpec] = {}
+    lengths: dict[str, float] = {}
     for spec in plan.runs:
         key = mission_key(spec)
-        if key not in cache and key not in pending:
-            pending[key] = free_spec(spec, len(pending))
-            missions[key] = spec
-    if pending:
-        log(f"{plan.study.name}: {len(pending)} obstacle-free flights (one per mission, cached in {out / FREE_FILE})")
-        keys = list(pending)
-        for outcome in executor.run(list(pending.values()), source):
-            key = keys[outcome.index]
-            row = outcome.row
-            if row.get("status") != "ok":         # recorded, not raised: the study's own runs are kept
-                log(f"{plan.study.name}: obstacle-free flight {outcome.run_id} failed: {row.get('error')}")
-                cache[key] = {"free_time_s": None, "reached": False, "detour_s": None, "run_id": outcome.run_id,
-                              "error": row.get("error")}
-                continue
-            cache[key] = {"free_time_s": row["time_to_goal_s"], "reached": bool(row["reached_goal"]),
-                          "detour_s": detour_time(missions[key]), "run_id": outcome.run_id}
-            # (the detour of the mission's field, not of the obstacle-free flight, whose is always 0)
+        if key not in cache and key not in free_pending:
+            free_pending[key] = free_spec(spec, len(free_pending))
+        route = planned_route(spec)
+        pkey = planned_key(spec, route)
+        if pkey in cache or pkey in planned_pending or pkey in lengths:
+            continue
+        lengths[pkey] = detour_time(spec)
+        if route != tuple(map(tuple, spec.scenario.route)):     # the plan is the route: no second flight
+            planned_pending[pkey] = planned_free_spec(spec, len(planned_pending), route)
+        else:
+            cache[pkey] = {"planned_time_s": None, "same_as": key, "detour_length_s": 0.0, "run_id": None}
+    name = plan.study.name
+    for key, row in _fly(executor, source, free_pending, cache, log, name, "obstacle-free flights").items():
+        cache[key] = {"free_time_s": row["time_to_goal_s"], "reached": bool(row["reached_goal"]), "run_id": row["run_id"]}
+    for key, row in _fly(executor, source, planned_pending, cache, log, name,
+                         "planned-route flights without obstacles").items():
+        cache[key] = {"planned_time_s": row["time_to_goal_s"], "reached": bool(row["reached_goal"]),
+                      "detour_length_s": lengths[key], "run_id": row["run_id"]}
+    for key in planned_pending:
+        cache[key].setdefault("detour_length_s", lengths[key])
+    if free_pending or lengths:
         tmp = out / (FREE_FILE + ".part")
         tmp.write_text(json.dumps(cache, indent=1, sort_keys=True))
         tmp.replace(out / FREE_FILE)
@@ -106,14 +172,23 @@ def obstacle_free_times(plan: Plan, out: Path | str, executor, source, log=print
 
 
 def fair_columns(plan: Plan, rows: list[dict], free: dict) -> None:
-    """Add ``free_time_s``, ``detour_s`` and ``fair_time_ratio`` to each row (None where unknown)."""
+    """Add ``free_time_s``, ``planned_free_time_s``, ``detour_s`` (flown), ``detour_length_s`` (at cruise),
+    ``fair_time_ratio`` and ``allowance_time_ratio`` to each row (None where unknown; module docstring)."""
     by_id = {spec.run_id: spec for spec in plan.runs}
     for row in rows:
         spec = by_id.get(row["run_id"])
         entry = free.get(mission_key(spec)) if spec is not None else None
-        free_t = entry["free_time_s"] if entry and entry["reached"] else None
-        detour = entry["detour_s"] if entry else None
+        free_t = entry["free_time_s"] if entry and entry.get("reached") and entry.get("free_time_s") else None
+        planned = free.get(planned_key(spec)) if spec is not None else None
+        planned_t = None
+        if planned is not None and "same_as" in planned:
+            planned_t = free_t                       # the plan is the route: the same flight
+        elif planned is not None and planned.get("reached"):
+            planned_t = planned["planned_time_s"]
+        detour = max(0.0, planned_t - free_t) if planned_t is not None and free_t is not None else None
         t = row.get("time_to_goal_s")
-        row["free_time_s"], row["detour_s"] = free_t, detour
-        row["fair_time_ratio"] = ((t - detour) / free_t if t is not None and free_t and detour is not None
-                                  else None)
+        row["free_time_s"], row["planned_free_time_s"], row["detour_s"] = free_t, planned_t, detour
+        row["detour_length_s"] = planned.get("detour_length_s") if planned is not None else None
+        known = t is not None and free_t and detour is not None
+        row["fair_time_ratio"] = (t - detour) / free_t if known else None
+        row["allowance_time_ratio"] = t / (free_t + detour) if known else None

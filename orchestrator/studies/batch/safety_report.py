@@ -14,8 +14,9 @@ the safety requirements (``models/safety_metrics.toml``):
 - *yaw jump*: yaw-command jump at near-zero force > ``max_small_force_jump_deg``;
 - *slow*: fair time ratio (time to goal - detour) / obstacle-free time > ``max_time_ratio``, the
   obstacle-free time flown (free_time.py: the same mission without obstacles; the detour is the
-  shipped commander's planned route's extra length at cruise speed); where it is not known, the
-  time ratio against route / cruise speed;
+  time the shipped commander's planned route flown without obstacles takes beyond it); where it
+  is not known, the time ratio against route / cruise speed. The other reading, time to goal /
+  (obstacle-free time + detour), is reported beside it (``max_allowance_time_ratio``);
 - *error*: the run did not complete (e.g. a method the commander does not implement).
 
 Hard missions are also summarised per *feature* (wall, cluster, single, near_start, near_goal,
@@ -90,6 +91,8 @@ def _summary(rows: list[dict], req: SafetyMetricSettings) -> dict:
             "runs_with_reversals": sum(1 for r in ok if r["yaw_cmd_reversals"]),
             "max_time_ratio": max((_time_ratio(r) for r in ok if _time_ratio(r) is not None), default=None),
             "max_route_time_ratio": worst("time_ratio", max),
+            "max_allowance_time_ratio": max((r["allowance_time_ratio"] for r in ok
+                                             if r.get("allowance_time_ratio") is not None), default=None),
             "slow": sum(1 for x in reasons if "slow" in x),
             "failures": sum(1 for x in reasons if x)}
 
@@ -155,13 +158,13 @@ def _row(label, s: dict) -> list:
     return [*label, s["runs"], s["errors"], s["worst_clearance_m"], s["entered"], s["below_margin"],
             f"{s['reached_goal']}/{s['completed']}", s["max_overshoot_m"], s["max_yaw_jump_deg"],
             s["max_small_force_yaw_jump_deg"], s["runs_with_yaw_jump"], s["yaw_reversals"],
-            s["runs_with_reversals"], s["max_time_ratio"], s["slow"], s["failures"]]
+            s["runs_with_reversals"], s["max_time_ratio"], s.get("max_allowance_time_ratio"), s["slow"], s["failures"]]
 
 
 HEAD = ["runs", "errors", "worst clearance (m)", "entered", "below margin", "goal reached",
         "max overshoot (m)", "max yaw jump (deg)", "max yaw jump, |F| small (deg)", "runs with such a jump",
-        "yaw reversals", "runs with reversals", "max fair time ratio", "slow", "failures"]
-DIGITS = [0, 0, 2, 0, 0, 0, 2, 1, 1, 0, 0, 0, 3, 0, 0]
+        "yaw reversals", "runs with reversals", "max fair time ratio", "max t / (free + detour)", "slow", "failures"]
+DIGITS = [0, 0, 2, 0, 0, 0, 2, 1, 1, 0, 0, 0, 3, 3, 0, 0]
 
 
 def safety_section(section: Section, safety: dict) -> Section:
@@ -171,8 +174,10 @@ def safety_section(section: Section, safety: dict) -> Section:
         f"Requirements: clearance at least {req['required_clearance']:g} m, every goal reached, overshoot at "
         f"most {req['max_overshoot']:g} m, no yaw-command jump over {req['max_small_force_jump_deg']:g} deg in "
         f"one 0.1 s interval while |F| < {req['small_force']:g} m/s, time to goal at most "
-        f"{req['max_time_ratio']:g} x the obstacle-free time plus the planned detour (the obstacle-free time flown: "
-        f"the same mission without obstacles; route / cruise speed where it is not known). "
+        f"{req['max_time_ratio']:g} x the obstacle-free time plus the detour (the obstacle-free time flown: "
+        f"the same mission without obstacles; the detour: the planned route flown without obstacles, less "
+        f"that time; route / cruise speed where they are not known; the other reading, time / (obstacle-free "
+        f"time + detour), beside it). "
         f"A reversal is a yaw-command change over {req['reversal_deg']:g} deg in one interval. Clearances from "
         f"the plant's state at every recorded sample."))
     section.section("Per method").add(Table(["method"] + HEAD, [_row([m], s) for m, s in safety["per_method"].items()],
