@@ -74,11 +74,21 @@ def mission_key(spec: RunSpec) -> str:
     return _digest(spec, free_scenario(spec))
 
 
+_PLANS: dict[str, tuple] = {}      # planned waypoints by field digest (the methods of a field share them)
+
+
 def planned_route(spec: RunSpec) -> tuple[tuple[float, float], ...]:
     """The shipped commander's planned waypoints for the run's field (the same for every method)."""
     from eppo_blocks.commander.avoidance import AvoidanceCommanderBlock
     s = spec.scenario.with_changes(method="shipped")
-    return tuple(tuple(map(float, w)) for w in AvoidanceCommanderBlock(s.commander_params()).safety_layer.plan.waypoints)
+    d = dataclasses.asdict(s)
+    for k in ("origin", "name", "description"):
+        d.pop(k, None)
+    key = hashlib.sha256(json.dumps(d, sort_keys=True, default=repr).encode()).hexdigest()
+    if key not in _PLANS:
+        waypoints = AvoidanceCommanderBlock(s.commander_params()).safety_layer.plan.waypoints
+        _PLANS[key] = tuple(tuple(map(float, w)) for w in waypoints)
+    return _PLANS[key]
 
 
 def planned_key(spec: RunSpec, route=None) -> str:
