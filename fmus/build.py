@@ -46,7 +46,7 @@ FMU_SCRIPTS = {
 }
 # Packages every FMU carries in its resources (the blocks it calls, the data they read).
 RESOURCE_PACKAGES = ("eppo_blocks", "models")
-FMU_SUPPORT_FILES = ("__init__.py", "support.py", "fmi2_guard.c", "guard_common.h")
+FMU_SUPPORT_FILES = ("__init__.py", "support.py", "fmi2_guard.c", "guard_common.h", "guard_python.h")
 GUARD_SOURCE = REPO / "fmus" / "fmi2_guard.c"
 GUID_NAMESPACE = uuid.UUID("6f1d8a52-9c53-4c38-8d1e-0b7a0f4a5e21")
 ZIP_DATE = (1980, 1, 1, 0, 0, 0)

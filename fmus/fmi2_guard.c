@@ -22,6 +22,8 @@
  *     valgrind: "Invalid read ... in finalizePythonInterpreter"). An atexit handler registered
  *     after loading the library runs before that library's static destructors and calls
  *     finalizePythonInterpreter first; the later calls then find an empty pointer.
+ *  5. fmi2GetReal and fmi2SetReal call our Python slave directly when it offers itself
+ *     (guard_python.h): the same Python methods pythonfmu calls, without its per-value costs.
  *
  * Our own code; it needs only the FMI 2.0 headers (shipped with fmpy) and the C library.
  */
@@ -34,6 +36,7 @@
 
 #include "fmi2Functions.h"
 #include "guard_common.h"
+#include "guard_python.h"
 
 #define INNER_SUFFIX ".pythonfmu.so"
 
@@ -80,6 +83,7 @@ typedef struct {
     int fatal;                       /* pythonfmu returned fmi2Fatal: never call it again */
     int debug;                       /* the host's debug-logging switch */
     GuardCategories categories;      /* the host's debug-logging categories */
+    GuardSlave py;                   /* rule 5: the slave's own methods, when it offered them */
 } Guard;
 
 static Inner inner;
@@ -185,12 +189,14 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
         free(g);
         return NULL;
     }
+    gpy_claim(&g->py, g->name);
     return g;
 }
 
 void fmi2FreeInstance(fmi2Component c) {
     Guard *g = (Guard *)c;
     if (!g) return;
+    gpy_detach(&g->py);
     if (!g->fatal) inner.FreeInstance(g->c);          /* rule 3: a fatal instance is leaked */
     guard_free_categories(&g->categories);
     free(g->name);
@@ -220,19 +226,122 @@ fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefined, fm
 FORWARD0(EnterInitializationMode)
 FORWARD0(ExitInitializationMode)
 FORWARD0(Terminate)
-FORWARD0(Reset)
 FORWARD0(CancelStep)
+
+/* pythonfmu's Reset makes a new Python slave: the old one's methods are dropped first. */
+fmi2Status fmi2Reset(fmi2Component c) {
+    ENTER("fmi2Reset");
+    gpy_detach(&g->py);
+    fmi2Status status = inner.Reset(g->c);
+    if (status != fmi2Fatal) gpy_claim(&g->py, g->name);
+    return finish(g, status);
+}
+
+/* Rule 5 (guard_python.h). The slave's log queue goes to guard_logger as pythonfmu forwards it
+ * (every message, its status and category; then the queue is emptied). The GIL is held. */
+static void py_forward_log(Guard *g) {
+    GuardPyObject *queue = g->py.log_queue;
+    ssize_t n = gpy.List_Size(queue);
+    for (ssize_t i = 0; i < n; i++) {
+        GuardPyObject *msg = gpy.List_GetItem(queue, i);
+        GuardPyObject *status = msg ? gpy.Object_GetAttrString(msg, "status") : NULL;
+        GuardPyObject *text = msg ? gpy.Object_GetAttrString(msg, "msg") : NULL;
+        GuardPyObject *category = msg ? gpy.Object_GetAttrString(msg, "category") : NULL;
+        GuardPyObject *text_bytes = text ? gpy.Unicode_AsUTF8String(text) : NULL;
+        GuardPyObject *category_bytes = category && category != gpy.None ? gpy.Unicode_AsUTF8String(category) : NULL;
+        long level = status ? gpy.Long_AsLong(status) : (long)fmi2Error;
+        const char *chars = text_bytes ? gpy.Bytes_AsString(text_bytes) : NULL;
+        const char *cat = category_bytes ? gpy.Bytes_AsString(category_bytes) : NULL;
+        if (gpy.Err_Occurred()) gpy.Err_Clear();
+        guard_logger(g, g->name, (fmi2Status)level, cat ? cat : "", chars ? chars : "(unreadable log message)");
+        if (category_bytes) gpy.DecRef(category_bytes);
+        if (text_bytes) gpy.DecRef(text_bytes);
+        if (category) gpy.DecRef(category);
+        if (text) gpy.DecRef(text);
+        if (status) gpy.DecRef(status);
+    }
+    if (n > 0) gpy.List_SetSlice(queue, 0, n, NULL);
+    if (gpy.Err_Occurred()) gpy.Err_Clear();
+}
+
+/* A Python error in the direct path: cleared, logged as fmi2Error naming the call. */
+static fmi2Status py_failed(Guard *g, const char *call, const char *what) {
+    char text[512], message[700];
+    if (gpy.Err_Occurred()) gpy_error_text(text, sizeof text);
+    else snprintf(text, sizeof text, "out of memory");
+    snprintf(message, sizeof message, "%s: %s: %s", call, what, text);
+    emit(g, fmi2Error, "logStatusError", message);
+    return fmi2Error;
+}
+
+static fmi2Status py_get_real(Guard *g, const fmi2ValueReference vr[], size_t nvr, fmi2Real value[]) {
+    int gil = gpy.GILState_Ensure();
+    fmi2Status status = fmi2OK;
+    GuardPyObject *vrs = gpy_vr_tuple(&g->py, vr, nvr);
+    GuardPyObject *out = vrs ? gpy.Object_CallFunctionObjArgs(g->py.get_real, vrs, NULL) : NULL;
+    if (!out) {
+        status = py_failed(g, "fmi2GetReal", "the slave's get_real");
+    } else {
+        if (gpy.List_Size(out) != (ssize_t)nvr) {
+            status = py_failed(g, "fmi2GetReal", "get_real did not give one value per reference");
+        } else {
+            for (size_t i = 0; i < nvr; i++) {
+                double v = gpy.Float_AsDouble(gpy.List_GetItem(out, (ssize_t)i));
+                if (v == -1.0 && gpy.Err_Occurred()) {
+                    status = py_failed(g, "fmi2GetReal", "a value is not a number");
+                    break;
+                }
+                value[i] = v;
+            }
+        }
+        gpy.DecRef(out);
+    }
+    py_forward_log(g);
+    gpy.GILState_Release(gil);
+    return finish(g, status);
+}
+
+static fmi2Status py_set_real(Guard *g, const fmi2ValueReference vr[], size_t nvr, const fmi2Real value[]) {
+    int gil = gpy.GILState_Ensure();
+    fmi2Status status = fmi2OK;
+    GuardPyObject *vrs = gpy_vr_tuple(&g->py, vr, nvr);
+    GuardPyObject *values = vrs ? gpy.Tuple_New((ssize_t)nvr) : NULL;
+    for (size_t i = 0; values && i < nvr; i++) {
+        GuardPyObject *item = gpy.Float_FromDouble(value[i]);
+        if (!item || gpy.Tuple_SetItem(values, (ssize_t)i, item) != 0) {
+            gpy.DecRef(values);
+            values = NULL;
+        }
+    }
+    GuardPyObject *out = values ? gpy.Object_CallFunctionObjArgs(g->py.set_real, vrs, values, NULL) : NULL;
+    if (!out) status = py_failed(g, "fmi2SetReal", "the slave's set_real");
+    else gpy.DecRef(out);
+    if (values) gpy.DecRef(values);
+    py_forward_log(g);
+    gpy.GILState_Release(gil);
+    return finish(g, status);
+}
+
+fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Real value[]) {
+    ENTER("fmi2GetReal");
+    if (g->py.get_real) return py_get_real(g, vr, nvr, value);
+    return finish(g, inner.GetReal(g->c, vr, nvr, value));
+}
+
+fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Real value[]) {
+    ENTER("fmi2SetReal");
+    if (g->py.set_real) return py_set_real(g, vr, nvr, value);
+    return finish(g, inner.SetReal(g->c, vr, nvr, value));
+}
 
 #define FORWARD_VALUES(name, qual, type)                                                        \
     fmi2Status fmi2##name(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, qual type value[]) { \
         ENTER("fmi2" #name);                                                                   \
         return finish(g, inner.name(g->c, vr, nvr, value));                                    \
     }
-FORWARD_VALUES(GetReal, , fmi2Real)
 FORWARD_VALUES(GetInteger, , fmi2Integer)
 FORWARD_VALUES(GetBoolean, , fmi2Boolean)
 FORWARD_VALUES(GetString, , fmi2String)
-FORWARD_VALUES(SetReal, const, fmi2Real)
 FORWARD_VALUES(SetInteger, const, fmi2Integer)
 FORWARD_VALUES(SetBoolean, const, fmi2Boolean)
 FORWARD_VALUES(SetString, const, fmi2String)

@@ -19,6 +19,8 @@ import math
 import operator
 import os
 import sys
+import threading
+import weakref
 from dataclasses import dataclass
 from typing import Any, Iterable, Sequence
 
@@ -110,6 +112,33 @@ def values_getter(names: Sequence[str]):
     return operator.itemgetter(*names)
 
 
+# The slave each thread created last, for the FMU binary (fmus/guard_python.h): right after
+# pythonfmu's fmi2Instantiate (or fmi2Reset) returns, fmi2_guard.c calls claim_for_guard on the
+# same thread and, if it gets the methods, calls get_real/set_real itself (design.md section 11,
+# "The FMI path"). Weak references: a slave run without that binary (the blocks engine, the
+# FMI 3.0 edition) is not kept alive by this table, which holds one entry per thread.
+_UNCLAIMED: dict[int, weakref.ref] = {}
+CLAIMED = 0                  # slaves handed to the binary in this process (for the tests)
+
+
+def offer_to_guard(slave) -> None:
+    """Record ``slave`` as the one this thread has just created (see :func:`claim_for_guard`)."""
+    _UNCLAIMED[threading.get_ident()] = weakref.ref(slave)
+
+
+def claim_for_guard(instance_name: str):
+    """``(get_real, set_real, log_queue)`` of the slave this thread created last if it is named
+    ``instance_name`` (else None); taken once. Called by fmi2_guard.c only.
+    ``EPPO_GUARD_DIRECT=0`` offers nothing: every call then goes through pythonfmu."""
+    global CLAIMED
+    ref = _UNCLAIMED.pop(threading.get_ident(), None)
+    slave = ref() if ref is not None else None
+    if slave is None or slave.instance_name != instance_name or os.environ.get("EPPO_GUARD_DIRECT", "1") == "0":
+        return None
+    CLAIMED += 1
+    return slave.get_real, slave.set_real, slave.log_queue
+
+
 class Rejected(Exception):
     """Raised by :meth:`TableSlave.reject` after the problem is logged; the callback guard
     catches it, so it never reaches pythonfmu."""
@@ -156,6 +185,7 @@ class TableSlave(Fmi2Slave):
         from eppo_blocks import compiled          # a kernel that runs its Python source says why (design.md section 11)
         for line in compiled.MESSAGES:
             self.log(line, Fmi2Status.warning)
+        offer_to_guard(self)
 
     def _fmi_variable(self, var: Var):
         values, name = self.values, var.name
