@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Sequence
+from typing import NamedTuple, Sequence
 
 
 @dataclass(frozen=True)
@@ -66,9 +66,9 @@ def advance_segment(segments: Sequence[Segment], k: int, x: float, y: float) -> 
     return k
 
 
-@dataclass(frozen=True)
-class Guidance:
-    """Nominal commands and the route quantities they come from."""
+class Guidance(NamedTuple):
+    """Nominal commands and the route quantities they come from (a named tuple, made at every
+    step: see :class:`~eppo_blocks.commander.potential.ObstacleForce`)."""
     psi: float            # nominal heading (rad, not wrapped)
     vh: float             # altitude-hold vertical speed (m/s, up)
     speed: float          # nominal horizontal speed (m/s)

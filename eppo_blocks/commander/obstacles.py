@@ -197,6 +197,10 @@ def signed_clearance(ob: Obstacle, x: float, y: float, h: float) -> float:
     (= sin(alpha) (r - gamma_l(h)) below the apex), else it is the apex, at
     hypot(r, h - z0). Directly above the apex the clearance is the height above it."""
     dx: float; dy: float; dz: float; u: float; w: float                # C doubles when compiled (design.md 11)
+    # The distances beyond the faces stay Python floats when compiled: their squares are then
+    # the C library's pow, as Python's ** is (C compilers turn pow(x, 2) into x * x, which can
+    # differ from it in the last bit).
+    q1: object; q2: object; qz: object
     dx, dy = x - ob.x, y - ob.y
     dz = h - ob.height
     if ob.shape == SHAPE_CONE:
@@ -205,13 +209,20 @@ def signed_clearance(ob: Obstacle, x: float, y: float, h: float) -> float:
         if r * ca - dz * sa >= 0.0:
             return r * sa + dz * ca
         return math.hypot(r, dz)
+    # q = (q1, dz) or (q1, q2, dz): the distances beyond the area's faces (positive outside);
+    # outside = |max(q, 0)|, summed left to right as sum() does; inside = max(q), the first of equals.
+    qz = dz
     if ob.shape == SHAPE_CYLINDER:
-        q = (math.hypot(dx, dy) - ob.radius, dz)
+        q1 = math.hypot(dx, dy) - ob.radius
+        outside = math.sqrt(max(q1, 0.0) ** 2 + max(qz, 0.0) ** 2)
+        inside = qz if qz > q1 else q1
     else:
         u, w = cuboid_local(ob, dx, dy)
-        q = (abs(u) - 0.5 * ob.width, abs(w) - 0.5 * ob.length, dz)
-    outside = math.sqrt(sum(max(c, 0.0) ** 2 for c in q))
-    return outside if outside > 0.0 else max(q)
+        q1, q2 = abs(u) - 0.5 * ob.width, abs(w) - 0.5 * ob.length
+        outside = math.sqrt(max(q1, 0.0) ** 2 + max(q2, 0.0) ** 2 + max(qz, 0.0) ** 2)
+        inside = q2 if q2 > q1 else q1
+        inside = qz if qz > inside else inside
+    return outside if outside > 0.0 else inside
 
 
 def traditional_sphere(ob: Obstacle, h: float) -> tuple[float, float, float, float]:

@@ -47,14 +47,16 @@ Forces are velocity changes (m/s), as in the paper's Vd = V + F, so g is in m^2/
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from typing import NamedTuple
 
 from eppo_blocks.commander.obstacles import CLASS_LOW, Obstacle, min_safety_distance, outward_direction, traditional_sphere
 
 
-@dataclass(frozen=True)
-class ObstacleForce:
-    """The field of one obstacle at one point. ``fx, fy, fh``: north, east, up (m/s)."""
+class ObstacleForce(NamedTuple):
+    """The field of one obstacle at one point. ``fx, fy, fh``: north, east, up (m/s).
+
+    A named tuple, not a frozen dataclass: made for every obstacle at every step, and a
+    frozen dataclass sets each field through ``object.__setattr__`` (design.md section 11)."""
     acting: bool
     fx: float
     fy: float
