@@ -185,12 +185,16 @@ def backstepping_values(phi: float, theta: float, omega, delta1, pi_d_rate, pi_d
     dtheta = cf * q - sf * r
     dpsi = sf_ct * q + cf_ct * r
     # rho = Pi_d' - K1 delta1 - Ki xi;  Omega_d = Gamma^-1 rho
-    rho0, rho1, rho2, rho3 = (pi_d_rate[i] - K1[i] * delta1[i] - Ki[i] * xi[i] for i in range(4))
+    rho0 = pi_d_rate[0] - K1[0] * delta1[0] - Ki[0] * xi[0]           # (written out: a generator
+    rho1 = pi_d_rate[1] - K1[1] * delta1[1] - Ki[1] * xi[1]           # costs more than its arithmetic)
+    rho2 = pi_d_rate[2] - K1[2] * delta1[2] - Ki[2] * xi[2]
+    rho3 = pi_d_rate[3] - K1[3] * delta1[3] - Ki[3] * xi[3]
     omega_d = (rho0 - st * rho2, cf * rho1 + sfct * rho2, -sf * rho1 + cfct * rho2, rho3)
     # rho' = Pi_d'' - K1 (Pi' - Pi_d') - Ki delta1
-    pi_rate = (dphi, dtheta, dpsi, vh)
-    rr0, rr1, rr2, rr3 = (pi_d_acc[i] - K1[i] * (pi_rate[i] - pi_d_rate[i]) - Ki[i] * delta1[i]
-                          for i in range(4))
+    rr0 = pi_d_acc[0] - K1[0] * (dphi - pi_d_rate[0]) - Ki[0] * delta1[0]
+    rr1 = pi_d_acc[1] - K1[1] * (dtheta - pi_d_rate[1]) - Ki[1] * delta1[1]
+    rr2 = pi_d_acc[2] - K1[2] * (dpsi - pi_d_rate[2]) - Ki[2] * delta1[2]
+    rr3 = pi_d_acc[3] - K1[3] * (vh - pi_d_rate[3]) - Ki[3] * delta1[3]
     # Omega_d' = Gamma^-1 rho' + (Gamma^-1)' rho, (Gamma^-1)' from phi' = dphi, theta' = dtheta
     ap = (rr0 - st * rr2) + (-ct * dtheta) * rho2
     aq = (cf * rr1 + sfct * rr2) + ((-sf * dphi) * rho1 + (cfct * dphi - sf * st * dtheta) * rho2)
@@ -256,11 +260,27 @@ def adaptation_rate_values(Y, delta2, lam_hat, lo, hi, theta) -> list[float]:
 
     u = -Theta Y^T delta2, written out; inside the box (the usual case) Proj(u) = u at once,
     otherwise :func:`project_to_tangent_cone` solves the projection."""
+    # C doubles when compiled (design.md section 11); the sums in the same order as the matrix form's.
+    d0: float; d1: float; d2: float; d3: float; t0: float; t1: float; t2: float; t3: float; t4: float
+    y00: float; y01: float; y02: float; y03: float; y04: float; y10: float; y11: float; y12: float
+    y13: float; y14: float; y20: float; y21: float; y22: float; y23: float; y24: float; y30: float
+    y31: float; y32: float; y33: float; y34: float
+    w0: float; w1: float; w2: float; w3: float; w4: float
     d0, d1, d2, d3 = delta2
     y0, y1, y2, y3 = Y
-    ytd = [y0[j] * d0 + y1[j] * d1 + y2[j] * d2 + y3[j] * d3 for j in range(5)]
-    u = [-(row[0] * ytd[0] + row[1] * ytd[1] + row[2] * ytd[2] + row[3] * ytd[3] + row[4] * ytd[4])
-         for row in theta]
+    y00, y01, y02, y03, y04 = y0
+    y10, y11, y12, y13, y14 = y1
+    y20, y21, y22, y23, y24 = y2
+    y30, y31, y32, y33, y34 = y3
+    w0 = y00 * d0 + y10 * d1 + y20 * d2 + y30 * d3           # Y^T delta2
+    w1 = y01 * d0 + y11 * d1 + y21 * d2 + y31 * d3
+    w2 = y02 * d0 + y12 * d1 + y22 * d2 + y32 * d3
+    w3 = y03 * d0 + y13 * d1 + y23 * d2 + y33 * d3
+    w4 = y04 * d0 + y14 * d1 + y24 * d2 + y34 * d3
+    u = []
+    for row in theta:
+        t0, t1, t2, t3, t4 = row
+        u.append(-(t0 * w0 + t1 * w1 + t2 * w2 + t3 * w3 + t4 * w4))
     for value, low, high in zip(lam_hat, lo, hi):
         if value >= high or value <= low:
             return project_to_tangent_cone(np.array(u), np.array(lam_hat, dtype=float), np.array(lo, dtype=float),
