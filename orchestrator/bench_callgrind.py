@@ -67,10 +67,10 @@ def layers(per_step: dict[str, float]) -> dict[str, float]:
     rows = {"plant": g("plant", 0.0), "  of which rate evaluations": g("plant rate evaluations", 0.0),
             "controller": g("controller", 0.0), "commander": g("commander", 0.0)}
     if "fmi2DoStep" in per_step:
-        fmi_get_set = g("fmi2SetReal", 0.0) + g("fmi2GetReal", 0.0) + g("fmi2GetInteger", 0.0)
+        # (our guard's fmi2GetReal/fmi2SetReal call the slave directly and carry no symbol of
+        # their own in callgrind's output, so get/set and the other calls are one row)
         rows["FMU doStep outside the kernels"] = g("fmi2DoStep") - kernels
-        rows["FMI get/set"] = fmi_get_set
-        rows["other FMI calls"] = g("ffi_call", 0.0) - g("fmi2DoStep") - fmi_get_set
+        rows["FMI get/set and other FMI calls"] = g("ffi_call", 0.0) - g("fmi2DoStep")
         rows["ctypes call overhead"] = g("ctypes", 0.0) - g("ffi_call", 0.0)
         rows["master, exchange, recorder"] = g("total") - g("ctypes", 0.0)
     else:
