@@ -22,8 +22,12 @@
  *     valgrind: "Invalid read ... in finalizePythonInterpreter"). An atexit handler registered
  *     after loading the library runs before that library's static destructors and calls
  *     finalizePythonInterpreter first; the later calls then find an empty pointer.
- *  5. fmi2GetReal and fmi2SetReal call our Python slave directly when it offers itself
- *     (guard_python.h): the same Python methods pythonfmu calls, without its per-value costs.
+ *  5. fmi2GetReal, fmi2SetReal and fmi2DoStep call our Python slave directly when it offers
+ *     itself (guard_python.h): the same Python methods pythonfmu calls, without its per-value
+ *     costs. The guard then keeps what pythonfmu 0.7 keeps about the steps and answers
+ *     fmi2GetRealStatus(fmi2LastSuccessfulTime) (NaN before the first step; t + h after a step
+ *     done, t after one discarded) and fmi2GetBooleanStatus(fmi2Terminated) (true from the first
+ *     discarded step on, also after fmi2Reset), as pythonfmu would.
  *
  * Our own code; it needs only the FMI 2.0 headers (shipped with fmpy) and the C library.
  */
@@ -84,6 +88,8 @@ typedef struct {
     int debug;                       /* the host's debug-logging switch */
     GuardCategories categories;      /* the host's debug-logging categories */
     GuardSlave py;                   /* rule 5: the slave's own methods, when it offered them */
+    double last_successful_time;     /* rule 5: fmi2LastSuccessfulTime of the direct doSteps */
+    int terminated;                  /* rule 5: a direct doStep was discarded */
 } Guard;
 
 static Inner inner;
@@ -174,6 +180,7 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     g->mine.logger = guard_logger;
     g->mine.componentEnvironment = g;
     g->debug = loggingOn ? 1 : 0;
+    g->last_successful_time = 0.0 / 0.0;              /* NaN, as pythonfmu before the first step */
     g->name = strdup(instanceName);
     pthread_once(&load_once, load_inner);
     if (!inner.Instantiate || !g->name) {
@@ -396,9 +403,34 @@ fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReferenc
     return finish(g, inner.GetRealOutputDerivatives(g->c, vr, nvr, order, value));
 }
 
+static fmi2Status py_do_step(Guard *g, fmi2Real t, fmi2Real h) {
+    int gil = gpy.GILState_Ensure();
+    fmi2Status status = fmi2OK;
+    GuardPyObject *pt = gpy.Float_FromDouble(t);
+    GuardPyObject *ph = pt ? gpy.Float_FromDouble(h) : NULL;
+    GuardPyObject *out = ph ? gpy.Object_CallFunctionObjArgs(g->py.do_step, pt, ph, NULL) : NULL;
+    int done = out ? gpy.Object_IsTrue(out) : -1;
+    if (done < 0) {
+        status = py_failed(g, "fmi2DoStep", "the slave's do_step");
+    } else if (done) {
+        g->last_successful_time = t + h;
+    } else {                                           /* pythonfmu: discard, terminated */
+        g->last_successful_time = t;
+        g->terminated = 1;
+        status = fmi2Discard;
+    }
+    if (out) gpy.DecRef(out);
+    if (ph) gpy.DecRef(ph);
+    if (pt) gpy.DecRef(pt);
+    py_forward_log(g);
+    gpy.GILState_Release(gil);
+    return finish(g, status);
+}
+
 fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint, fmi2Real communicationStepSize,
                       fmi2Boolean noSetFMUStatePriorToCurrentPoint) {
     ENTER("fmi2DoStep");
+    if (g->py.do_step) return py_do_step(g, currentCommunicationPoint, communicationStepSize);
     return finish(g, inner.DoStep(g->c, currentCommunicationPoint, communicationStepSize,
                                   noSetFMUStatePriorToCurrentPoint));
 }
@@ -410,6 +442,10 @@ fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind s, fmi2Status *va
 
 fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind s, fmi2Real *value) {
     ENTER("fmi2GetRealStatus");
+    if (g->py.do_step && s == fmi2LastSuccessfulTime && value) {
+        *value = g->last_successful_time;
+        return fmi2OK;
+    }
     return finish(g, inner.GetRealStatus(g->c, s, value));
 }
 
@@ -420,6 +456,10 @@ fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind s, fmi2Int
 
 fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind s, fmi2Boolean *value) {
     ENTER("fmi2GetBooleanStatus");
+    if (g->py.do_step && s == fmi2Terminated && value) {
+        *value = g->terminated ? fmi2True : fmi2False;
+        return fmi2OK;
+    }
     return finish(g, inner.GetBooleanStatus(g->c, s, value));
 }
 

@@ -4,11 +4,13 @@
  * pythonfmu 0.7 builds, at every get or set, a new Python int per value reference and a float per
  * value with Py_BuildValue, looks the method up by its C name, and formats four attribute names
  * to read its log queue: about 16 000 instructions per call on the paper flight, six calls a step.
- * Our slaves (fmus/support.py, TableSlave) offer their get_real/set_real to this library when it
- * asks, right after pythonfmu created them (fmus.support.claim_for_guard); the guard then calls
- * them itself with a tuple of value references kept from the previous call with the same list,
- * reads the result list as doubles, and forwards the slave's log queue to its own logger exactly
- * as pythonfmu does (every message, with its status and category). Everything else still goes
+ * Our slaves (fmus/support.py, TableSlave) offer their get_real, set_real and do_step to this
+ * library when it asks, right after pythonfmu created them (fmus.support.claim_for_guard); the
+ * guard then calls them itself, with a tuple of value references kept from the previous call with
+ * the same list, reads the result list as doubles, and forwards the slave's log queue to its own
+ * logger exactly as pythonfmu does (every message, with its status and category). For doStep it
+ * keeps what pythonfmu 0.7 keeps for fmi2GetRealStatus(fmi2LastSuccessfulTime) and
+ * fmi2GetBooleanStatus(fmi2Terminated) (fmi2_guard.c, rule 5). Everything else still goes
  * through pythonfmu, and so does every call when the slave offers nothing (another slave class,
  * another Python), or when this process's Python lacks a function below.
  *
@@ -94,7 +96,7 @@ typedef struct {
 
 /* What a claimed slave gives the guard (new references, dropped by gpy_detach). */
 typedef struct {
-    GuardPyObject *get_real, *set_real, *log_queue;
+    GuardPyObject *get_real, *set_real, *do_step, *log_queue;
     GuardVrs vrs[GUARD_VR_SLOTS];
     unsigned next_slot;
 } GuardSlave;
@@ -133,6 +135,7 @@ static GuardPyObject *gpy_vr_tuple(GuardSlave *s, const unsigned int vr[], size_
 static void gpy_release(GuardSlave *s) {
     if (s->get_real) gpy.DecRef(s->get_real);
     if (s->set_real) gpy.DecRef(s->set_real);
+    if (s->do_step) gpy.DecRef(s->do_step);
     if (s->log_queue) gpy.DecRef(s->log_queue);
     for (unsigned k = 0; k < GUARD_VR_SLOTS; k++) {
         if (s->vrs[k].tuple) gpy.DecRef(s->vrs[k].tuple);
@@ -159,7 +162,7 @@ static void gpy_error_text(char *text, size_t size) {
 }
 
 /* Ask fmus.support for the slave this thread has just created (named `name`); 1 if it gave
- * its get_real, set_real and log queue. Any problem: 0, nothing kept, no error left set. */
+ * its get_real, set_real, do_step and log queue. Any problem: 0, nothing kept, no error left set. */
 static int gpy_claim(GuardSlave *s, const char *name) {
     memset(s, 0, sizeof *s);
     pthread_once(&gpy_once, gpy_load);
@@ -170,15 +173,16 @@ static int gpy_claim(GuardSlave *s, const char *name) {
     GuardPyObject *claim = module ? gpy.Object_GetAttrString(module, "claim_for_guard") : NULL;
     GuardPyObject *pyname = claim ? gpy.Unicode_FromString(name) : NULL;
     GuardPyObject *got = pyname ? gpy.Object_CallFunctionObjArgs(claim, pyname, NULL) : NULL;
-    if (got && got != gpy.None && gpy.Tuple_Size(got) == 3) {
+    if (got && got != gpy.None && gpy.Tuple_Size(got) == 4) {
         s->get_real = gpy.Tuple_GetItem(got, 0);
         s->set_real = gpy.Tuple_GetItem(got, 1);
-        s->log_queue = gpy.Tuple_GetItem(got, 2);
-        if (s->get_real && s->set_real && s->log_queue && gpy.List_Size(s->log_queue) >= 0) {
-            gpy.IncRef(s->get_real), gpy.IncRef(s->set_real), gpy.IncRef(s->log_queue);
+        s->do_step = gpy.Tuple_GetItem(got, 2);
+        s->log_queue = gpy.Tuple_GetItem(got, 3);
+        if (s->get_real && s->set_real && s->do_step && s->log_queue && gpy.List_Size(s->log_queue) >= 0) {
+            gpy.IncRef(s->get_real), gpy.IncRef(s->set_real), gpy.IncRef(s->do_step), gpy.IncRef(s->log_queue);
             claimed = 1;
         } else {
-            s->get_real = s->set_real = s->log_queue = NULL;
+            s->get_real = s->set_real = s->do_step = s->log_queue = NULL;
         }
     }
     if (got) gpy.DecRef(got);

@@ -114,7 +114,7 @@ def values_getter(names: Sequence[str]):
 
 # The slave each thread created last, for the FMU binary (fmus/guard_python.h): right after
 # pythonfmu's fmi2Instantiate (or fmi2Reset) returns, fmi2_guard.c calls claim_for_guard on the
-# same thread and, if it gets the methods, calls get_real/set_real itself (design.md section 11,
+# same thread and, if it gets the methods, calls get_real/set_real/do_step itself (design.md section 11,
 # "The FMI path"). Weak references: a slave run without that binary (the blocks engine, the
 # FMI 3.0 edition) is not kept alive by this table, which holds one entry per thread.
 _UNCLAIMED: dict[int, weakref.ref] = {}
@@ -127,7 +127,7 @@ def offer_to_guard(slave) -> None:
 
 
 def claim_for_guard(instance_name: str):
-    """``(get_real, set_real, log_queue)`` of the slave this thread created last if it is named
+    """``(get_real, set_real, do_step, log_queue)`` of the slave this thread created last if it is named
     ``instance_name`` (else None); taken once. Called by fmi2_guard.c only.
     ``EPPO_GUARD_DIRECT=0`` offers nothing: every call then goes through pythonfmu."""
     global CLAIMED
@@ -136,7 +136,7 @@ def claim_for_guard(instance_name: str):
     if slave is None or slave.instance_name != instance_name or os.environ.get("EPPO_GUARD_DIRECT", "1") == "0":
         return None
     CLAIMED += 1
-    return slave.get_real, slave.set_real, slave.log_queue
+    return slave.get_real, slave.set_real, slave.do_step, slave.log_queue
 
 
 class Rejected(Exception):

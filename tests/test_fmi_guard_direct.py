@@ -157,3 +157,56 @@ def test_flight_through_the_fmus_is_the_same_bit_for_bit_either_path(built_fmus,
         outputs[mode] = np.load(target)
     assert outputs["1"].shape == outputs["0"].shape and outputs["1"].shape[0] > 20
     assert (outputs["1"] == outputs["0"]).all()
+
+
+# doStep's aftermath as pythonfmu 0.7 reports it: fmi2LastSuccessfulTime (NaN before a step, t + h
+# after one done, t after one discarded) and fmi2Terminated (from the first discarded step on,
+# also after fmi2Reset); the guard keeps them itself for its direct doStep.
+STEP_STATUS = '''
+    from ctypes import c_int, c_double, byref
+    def status():
+        flag, last = c_int(-1), c_double(-1.0)
+        return [s.fmi2GetBooleanStatus(s.component, 3, byref(flag)), flag.value,
+                s.fmi2GetRealStatus(s.component, 2, byref(last)), last.value]
+    s.setupExperiment(startTime=0.0); s.enterInitializationMode(); s.exitInitializationMode()
+    out["s0"] = status()
+    out["good1"] = call(s.doStep, 0.0, 0.02); out["s1"] = status()
+    out["bad"] = call(s.doStep, 0.02, 0.0); out["s2"] = status()
+    out["good2"] = call(s.doStep, 0.02, 0.02); out["s3"] = status()
+    out["reset"] = call(s.reset); out["s4"] = status()
+'''
+
+GROUND = '''
+    from ctypes import c_int, c_double, byref
+    def status():
+        flag, last = c_int(-1), c_double(-1.0)
+        return [s.fmi2GetBooleanStatus(s.component, 3, byref(flag)), flag.value,
+                s.fmi2GetRealStatus(s.component, 2, byref(last)), last.value]
+    s.setupExperiment(startTime=0.0); s.enterInitializationMode()
+    s.setReal([vr["h0"], vr["vh0"]], [0.001, -1.0])            # touches the ground in the first step
+    s.exitInitializationMode()
+    out["step"] = call(s.doStep, 0.0, 0.02); out["s1"] = status()
+    out["h"] = s.getReal([vr["h"]])
+'''
+
+
+def test_direct_do_step_keeps_pythonfmus_step_status(built_fmus, monkeypatch):
+    direct, plain = both(built_fmus["AvoidanceCommander"], STEP_STATUS, monkeypatch)
+    [d], [p] = direct, plain
+    assert d["claimed"] == 2 and p["claimed"] == 0
+    assert {k: v for k, v in d.items() if k != "claimed"} == {k: v for k, v in p.items() if k != "claimed"}
+    assert math.isnan(d["s0"][3]) and d["s0"][:2] == [FMI_OK, 0]
+    assert (d["good1"], d["bad"], d["good2"], d["reset"]) == (FMI_OK, FMI_ERROR, FMI_OK, FMI_OK)
+    assert d["s1"] == [FMI_OK, 0, FMI_OK, 0.02]
+    assert d["s2"] == [FMI_OK, 1, FMI_OK, 0.02]                    # the refused step: t, terminated
+    assert d["s3"] == [FMI_OK, 1, FMI_OK, 0.04] and d["s4"] == d["s3"]
+    assert any("communication step" in m for m in errors(d))
+
+
+def test_direct_do_step_ground_contact_is_a_terminate_request(built_fmus, monkeypatch):
+    direct, plain = both(built_fmus["HelicopterPlant"], GROUND, monkeypatch)
+    [d], [p] = direct, plain
+    assert d["claimed"] == 1
+    assert {k: v for k, v in d.items() if k != "claimed"} == {k: v for k, v in p.items() if k != "claimed"}
+    assert d["step"] == 2 and d["s1"] == [FMI_OK, 1, FMI_OK, 0.0] and d["h"][0] < 0.0   # fmi2Discard
+    assert [status for status, _, _ in d["log"]] == [1] and "ground contact" in d["log"][0][2]
