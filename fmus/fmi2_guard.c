@@ -271,7 +271,9 @@ static void py_forward_log(Guard *g) {
     if (gpy.Err_Occurred()) gpy.Err_Clear();
 }
 
-/* A Python error in the direct path: cleared, logged as fmi2Error naming the call. */
+/* A Python error in the direct path: cleared, logged as fmi2Error naming the call.
+ * (py_get_real, py_set_real and py_do_step are not inlined: orchestrator/bench_callgrind.py
+ * finds them by name.) */
 static fmi2Status py_failed(Guard *g, const char *call, const char *what) {
     char text[512], message[700];
     if (gpy.Err_Occurred()) gpy_error_text(text, sizeof text);
@@ -281,7 +283,7 @@ static fmi2Status py_failed(Guard *g, const char *call, const char *what) {
     return fmi2Error;
 }
 
-static fmi2Status py_get_real(Guard *g, const fmi2ValueReference vr[], size_t nvr, fmi2Real value[]) {
+__attribute__((noinline)) static fmi2Status py_get_real(Guard *g, const fmi2ValueReference vr[], size_t nvr, fmi2Real value[]) {
     int gil = gpy.GILState_Ensure();
     fmi2Status status = fmi2OK;
     GuardPyObject *vrs = gpy_vr_tuple(&g->py, vr, nvr);
@@ -308,7 +310,7 @@ static fmi2Status py_get_real(Guard *g, const fmi2ValueReference vr[], size_t nv
     return finish(g, status);
 }
 
-static fmi2Status py_set_real(Guard *g, const fmi2ValueReference vr[], size_t nvr, const fmi2Real value[]) {
+__attribute__((noinline)) static fmi2Status py_set_real(Guard *g, const fmi2ValueReference vr[], size_t nvr, const fmi2Real value[]) {
     int gil = gpy.GILState_Ensure();
     fmi2Status status = fmi2OK;
     GuardPyObject *vrs = gpy_vr_tuple(&g->py, vr, nvr);
@@ -403,7 +405,7 @@ fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReferenc
     return finish(g, inner.GetRealOutputDerivatives(g->c, vr, nvr, order, value));
 }
 
-static fmi2Status py_do_step(Guard *g, fmi2Real t, fmi2Real h) {
+__attribute__((noinline)) static fmi2Status py_do_step(Guard *g, fmi2Real t, fmi2Real h) {
     int gil = gpy.GILState_Ensure();
     fmi2Status status = fmi2OK;
     GuardPyObject *pt = gpy.Float_FromDouble(t);

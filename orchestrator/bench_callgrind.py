@@ -28,6 +28,9 @@ FUNCTIONS = {
     "commander": r"__pyx_pw_\w*AvoidanceCommanderBlock_\d+step$",
     "fmi2DoStep": r"^fmi2DoStep$", "fmi2SetReal": r"^fmi2SetReal$", "fmi2GetReal": r"^fmi2GetReal$",
     "fmi2GetInteger": r"^fmi2GetInteger$", "ffi_call": r"^ffi_call$", "ctypes": r"^PyCFuncPtr_call$",
+    # our guard's direct path to the slave (fmus/guard_python.h), in place of pythonfmu's calls
+    "direct doStep": r"^py_do_step(\.\w+)*$", "direct getReal": r"^py_get_real(\.\w+)*$",
+    "direct setReal": r"^py_set_real(\.\w+)*$",
     "collector": r"^gc_collect_main$",
 }
 
@@ -66,11 +69,14 @@ def layers(per_step: dict[str, float]) -> dict[str, float]:
     kernels = g("plant", 0.0) + g("controller", 0.0) + g("commander", 0.0)
     rows = {"plant": g("plant", 0.0), "  of which rate evaluations": g("plant rate evaluations", 0.0),
             "controller": g("controller", 0.0), "commander": g("commander", 0.0)}
-    if "fmi2DoStep" in per_step:
-        # (our guard's fmi2GetReal/fmi2SetReal call the slave directly and carry no symbol of
-        # their own in callgrind's output, so get/set and the other calls are one row)
-        rows["FMU doStep outside the kernels"] = g("fmi2DoStep") - kernels
-        rows["FMI get/set and other FMI calls"] = g("ffi_call", 0.0) - g("fmi2DoStep")
+    do_step = g("fmi2DoStep", 0.0) + g("direct doStep", 0.0)
+    if do_step:
+        # pythonfmu's functions, or our guard's direct ones (EPPO_GUARD_DIRECT=0: pythonfmu's)
+        fmi_get_set = (g("fmi2SetReal", 0.0) + g("fmi2GetReal", 0.0) + g("fmi2GetInteger", 0.0)
+                       + g("direct getReal", 0.0) + g("direct setReal", 0.0))
+        rows["FMU doStep outside the kernels"] = do_step - kernels
+        rows["FMI get/set"] = fmi_get_set
+        rows["other FMI calls"] = g("ffi_call", 0.0) - do_step - fmi_get_set
         rows["ctypes call overhead"] = g("ctypes", 0.0) - g("ffi_call", 0.0)
         rows["master, exchange, recorder"] = g("total") - g("ctypes", 0.0)
     else:
