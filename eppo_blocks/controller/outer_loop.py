@@ -76,20 +76,37 @@ def loaded_hub_heights(m_hat: float, nominal) -> tuple[float, float]:
 
 def hover_tilt_feedforward(m_hat: float, nominal) -> tuple[float, float]:
     """(phi_ff, theta_ff): bank and pitch of the nominal model's hover trim at m_hat (module docstring)."""
+    # The model's constants as annotated floats: compiled, the sweeps then run on C doubles
+    # (design.md section 11); the arithmetic and its order are the interpreted module's.
     n = nominal
-    sin, cos = math.sin, math.cos
-    weight = m_hat * n.gravity
+    CQ: float = n.CQ
+    DQ: float = n.DQ
+    lt: float = n.lt
+    xm: float = n.xm
+    ym: float = n.ym
+    Cma: float = n.Cma
+    Cmb: float = n.Cmb
+    sigma: float = n.rotor_direction
+    weight: float = m_hat * n.gravity
+    hm: float
+    ht: float
     hm, ht = loaded_hub_heights(m_hat, n)
-    sigma = n.rotor_direction
-    Tm, a, b = weight, 0.0, 0.0
-    fx, fy, fz = 0.0, 0.0, -weight
+    Tm: float = weight
+    a: float = 0.0
+    b: float = 0.0
+    fx: float = 0.0
+    fy: float = 0.0
+    fz: float = -weight
+    cacb: float
+    Tt: float
+    hm_Tm: float
     for _ in range(HOVER_TRIM_SWEEPS):
-        cacb = cos(a) * cos(b)
-        Tt = (n.CQ * Tm ** 1.5 + n.DQ) * cacb / n.lt
+        cacb = math.cos(a) * math.cos(b)
+        Tt = (CQ * Tm ** 1.5 + DQ) * cacb / lt
         hm_Tm = hm * Tm
-        a = -(n.xm * Tm * cacb + hm_Tm * (sin(a) - a)) / (hm_Tm + n.Cma)
-        b = -(sigma * ht * Tt - n.ym * Tm * cacb + hm_Tm * (sin(b) - b)) / (hm_Tm + n.Cmb)
-        fx, fy, fz = -Tm * sin(a), Tm * sin(b) + sigma * Tt, -Tm * cos(a) * cos(b)
+        a = -(xm * Tm * cacb + hm_Tm * (math.sin(a) - a)) / (hm_Tm + Cma)
+        b = -(sigma * ht * Tt - ym * Tm * cacb + hm_Tm * (math.sin(b) - b)) / (hm_Tm + Cmb)
+        fx, fy, fz = -Tm * math.sin(a), Tm * math.sin(b) + sigma * Tt, -Tm * math.cos(a) * math.cos(b)
         Tm = Tm * weight / math.sqrt(fx * fx + fy * fy + fz * fz)
     return math.atan2(-fy, -fz), math.atan2(fx, math.sqrt(fy * fy + fz * fz))
 
