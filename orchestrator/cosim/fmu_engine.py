@@ -2,17 +2,11 @@
 :mod:`orchestrator.cosim.blocks_engine`."""
 from __future__ import annotations
 
-import shutil
-import tempfile
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Iterator
 
-from fmpy import extract
-
-from orchestrator.cosim import master
-from orchestrator.cosim.fmu_instance import FmuLoadError, read_description
-from orchestrator.cosim.interface import interface_from_fmu
+from orchestrator.cosim import extraction, master
 from orchestrator.cosim.runtime import FmuRuntime
 from orchestrator.cosim.system import System
 
@@ -29,42 +23,32 @@ def resolve_source(system: System, base_dir: Path | str | None, name: str) -> Pa
 
 def fmu_interfaces(system: System, base_dir: Path | str | None = None) -> dict[str, dict]:
     """``{component: interface}`` from the FMU files' model descriptions (no instance, nothing
-    extracted); a missing or unreadable file is an error naming the component."""
-    out, read = {}, {}
+    extracted; each file read once per process while unchanged: orchestrator/cosim/extraction.py);
+    a missing or unreadable file is an error naming the component."""
+    out = {}
     for comp in system.components:
         path = resolve_source(system, base_dir, comp.name)
-        key = str(path.resolve())
-        if key not in read:
-            try:
-                read[key] = interface_from_fmu(path)
-            except Exception:                           # noqa: BLE001 - named by read_description
-                read_description(path, comp.name)
-                raise
-        out[comp.name] = read[key]
+        out[comp.name] = extraction.description(path, comp.name)[1]
     return out
 
 
 @contextmanager
 def fmu_runtimes(system: System, base_dir: Path | str | None = None,
                  interfaces: dict | None = None) -> Iterator[tuple[dict, dict]]:
-    """Instantiate every component of ``system`` from its FMU (each file extracted once).
+    """Instantiate every component of ``system`` from its FMU.
 
-    On the way out every instance is ended with what FMI allows in its state and freed (see
+    Each FMU file is extracted once per process while it is unchanged, and the folder kept for
+    the next run (orchestrator/cosim/extraction.py, design.md section 11). On the way out every
+    instance is ended with what FMI allows in its state and freed (see
     :meth:`~orchestrator.cosim.fmu_instance.FmuInstance.close`), each even if another's close
-    fails, and the extraction folder is removed."""
+    fails."""
     interfaces = interfaces if interfaces is not None else fmu_interfaces(system, base_dir)
-    work = Path(tempfile.mkdtemp(prefix="eppo_fmus_"))
-    runtimes, extracted = {}, {}
+    runtimes = {}
     try:
         for comp in system.components:
             path = resolve_source(system, base_dir, comp.name)
-            key = str(path.resolve())
-            if key not in extracted:
-                try:
-                    extracted[key] = Path(extract(str(path), unzipdir=str(work / f"fmu{len(extracted)}")))
-                except Exception as exc:                # noqa: BLE001 - named below
-                    raise FmuLoadError(f"component {comp.name!r}: cannot extract {path}: {exc}") from None
-            runtimes[comp.name] = FmuRuntime(comp.name, path, interfaces[comp.name], extracted[key])
+            entry = extraction.extracted(path, comp.name)
+            runtimes[comp.name] = FmuRuntime(comp.name, path, interfaces[comp.name], entry.folder)
         yield runtimes, interfaces
     finally:
         errors = []
@@ -73,7 +57,6 @@ def fmu_runtimes(system: System, base_dir: Path | str | None = None,
                 rt.close()
             except Exception as exc:                    # noqa: BLE001 - the others are freed first
                 errors.append(exc)
-        shutil.rmtree(work, ignore_errors=True)
     if errors:                                          # only when nothing else went wrong first
         raise errors[0]
 

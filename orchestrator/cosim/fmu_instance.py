@@ -73,11 +73,18 @@ class FmuInstance:
         return self.state == DEAD
 
     @classmethod
-    def load(cls, path: Path | str, name: str, unzip_dir: Path | None = None) -> "FmuInstance":
+    def load(cls, path: Path | str, name: str, unzip_dir: Path | None = None,
+             model_description=None) -> "FmuInstance":
+        """Instantiate the FMU file ``path`` (extracted into ``unzip_dir`` if given, else into a
+        folder of its own, removed by :meth:`close`); ``model_description``: fmpy's, if read
+        (else read once per unchanged file and process, orchestrator/cosim/extraction.py)."""
         path = Path(path)
         if not path.is_file():
             raise FileNotFoundError(f"component {name!r}: FMU file {path} not found (run 'eppo build' first)")
-        md = read_description(path, name)
+        if model_description is None:                  # read once per unchanged file and process
+            from orchestrator.cosim.extraction import model_description as cached_description
+            model_description = cached_description(path, name)
+        md = model_description
         if md.coSimulation is None:
             raise FmuLoadError(f"component {name!r}: FMU {path} has no co-simulation interface")
         slave_class = FMU2Slave

@@ -19,7 +19,11 @@ class VarInfo:
 def interface_from_fmu(path: Path | str) -> dict[str, VarInfo]:
     """Variables of an FMU file, from its modelDescription.xml."""
     from fmpy import read_model_description
-    md = read_model_description(str(path))
+    return interface_from_description(path, read_model_description(str(path)))
+
+
+def interface_from_description(path: Path | str, md) -> dict[str, VarInfo]:
+    """Variables of an FMU file from fmpy's model description ``md`` of it (read once)."""
     deps = {}
     for unknown in md.outputs:
         deps[unknown.variable.name] = (None if unknown.dependencies is None
