@@ -21,27 +21,29 @@ from fmus.support import forget_vanished_modules
 
 forget_vanished_modules()     # before our packages: see its docstring
 
-from pythonfmu import DefaultExperiment
+import pythonfmu
 
-from eppo_blocks.commander.avoidance import (INPUT_NAMES, INTEGER_OUTPUTS, OUTPUT_NAMES, AvoidanceCommanderBlock,
-                                   CommanderInputError, measurements_tuple)
+from eppo_blocks import paramfile
+from eppo_blocks.commander import avoidance
+from eppo_blocks.commander.avoidance import INPUT_NAMES, INTEGER_OUTPUTS, OUTPUT_NAMES, measurements_tuple
 from eppo_blocks.commander.params import flat_parameter_table, from_flat
-from eppo_blocks.paramfile import ParameterError
 from eppo_blocks.scenario import load_scenario
-from fmus.support import TableSlave, Var, check_table
+from fmus import support
+from fmus.support import check_table, once
 from eppo_blocks import defaults
 
 # Defaults: the paper's scenario, flown by the shipped commander (safety layer on, design.md section 3b).
-_DEFAULTS = load_scenario("scenario_paper").with_changes(method="shipped").commander_parameter_values()
+_DEFAULTS = once(f"{__name__} scenario", load_scenario, "scenario_paper").with_changes(
+    method="shipped").commander_parameter_values()
 
 INPUTS = (
-    Var("x", "input", "m", 0.0, "measured position north"),
-    Var("y", "input", "m", 0.0, "measured position east"),
-    Var("h", "input", "m", 0.0, "measured altitude above ground (up-positive)"),
-    Var("vx", "input", "m/s", 0.0, "measured velocity north"),
-    Var("vy", "input", "m/s", 0.0, "measured velocity east"),
-    Var("vh", "input", "m/s", 0.0, "measured vertical speed (up-positive; checked, not used by the laws)"),
-    Var("psi", "input", "rad", 0.0, "measured yaw (checked, not used by the laws)"),
+    support.Var("x", "input", "m", 0.0, "measured position north"),
+    support.Var("y", "input", "m", 0.0, "measured position east"),
+    support.Var("h", "input", "m", 0.0, "measured altitude above ground (up-positive)"),
+    support.Var("vx", "input", "m/s", 0.0, "measured velocity north"),
+    support.Var("vy", "input", "m/s", 0.0, "measured velocity east"),
+    support.Var("vh", "input", "m/s", 0.0, "measured vertical speed (up-positive; checked, not used by the laws)"),
+    support.Var("psi", "input", "rad", 0.0, "measured yaw (checked, not used by the laws)"),
 )
 _OUTPUT_ROWS = {
     "psi_cmd": ("rad", 0.0, "yaw command from north towards east, wrapped to [-pi, pi)"),
@@ -64,8 +66,8 @@ _OUTPUT_ROWS = {
     "segment": ("", 0, "index of the route segment being followed (waypoint[i] -> waypoint[i+1])"),
     "cross_track": ("m", 0.0, "cross-track error to the current segment, positive to the right"),
 }
-OUTPUTS = tuple(Var(name, "output", *_OUTPUT_ROWS[name]) for name in OUTPUT_NAMES)
-PARAMETERS = tuple(Var(name, "parameter", unit,
+OUTPUTS = tuple(support.Var(name, "output", *_OUTPUT_ROWS[name]) for name in OUTPUT_NAMES)
+PARAMETERS = tuple(support.Var(name, "parameter", unit,
                        int(_DEFAULTS[name]) if fmi_type == "Integer" else float(_DEFAULTS[name]), description)
                    for name, fmi_type, unit, description in flat_parameter_table())
 TABLE = INPUTS + OUTPUTS + PARAMETERS
@@ -78,7 +80,7 @@ _PUBLISHED = tuple((name, int if name in INTEGER_OUTPUTS else float) for name in
 assert all((v.fmi_type == "Integer") == (v.name in INTEGER_OUTPUTS) for v in OUTPUTS)
 
 
-class AvoidanceCommander(TableSlave):
+class AvoidanceCommander(support.TableSlave):
     """Avoidance-command generator: improved / traditional potential field plus route guidance."""
 
     TABLE = TABLE
@@ -86,11 +88,11 @@ class AvoidanceCommander(TableSlave):
                    "(spherical) potential fields with line-of-sight route guidance (design.md section 3)")
     author = "eppo-cosim"
     version = "0.1.0"
-    default_experiment = DefaultExperiment(start_time=0.0, stop_time=defaults.STOP_TIME, step_size=defaults.STEP)
+    default_experiment = pythonfmu.DefaultExperiment(start_time=0.0, stop_time=defaults.STOP_TIME, step_size=defaults.STEP)
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
-        self.block: AvoidanceCommanderBlock | None = None
+        self.block: avoidance.AvoidanceCommanderBlock | None = None
         self._inputs = self.reader(_INPUT_NAMES)
 
     def initialise(self):
@@ -100,25 +102,25 @@ class AvoidanceCommander(TableSlave):
     def preview(self):
         self._publish(self._evaluate(self._block(), "in initialisation mode"))
 
-    def _block(self) -> AvoidanceCommanderBlock:
+    def _block(self) -> avoidance.AvoidanceCommanderBlock:
         origin = f"AvoidanceCommander {self.instance_name!r}: parameter"
         try:
             params = from_flat({name: self.values[name] for name in _PARAMETER_NAMES}, origin)
-        except ParameterError as exc:
+        except paramfile.ParameterError as exc:
             self.reject(f"{origin} {exc.key!r}: {exc.problem}" if exc.key else str(exc))
-        return AvoidanceCommanderBlock(params, origin)
+        return avoidance.AvoidanceCommanderBlock(params, origin)
 
     def _evaluate(self, block, when: str):
         """The block's outputs for the inputs held now, without changing its state."""
         try:
             return block.evaluate(measurements_tuple(self.read(_INPUT_NAMES)))
-        except CommanderInputError as exc:
+        except avoidance.CommanderInputError as exc:
             self.reject(f"AvoidanceCommander {self.instance_name!r} {when}: {exc}")
 
     def advance(self, current_time, step_size):
         try:
             outputs = self.block.step(measurements_tuple(self._inputs()), step_size)
-        except CommanderInputError as exc:
+        except avoidance.CommanderInputError as exc:
             self.reject(f"AvoidanceCommander {self.instance_name!r} at t={current_time:.6g} s: {exc}")
         self._publish(outputs)
         return True

@@ -20,56 +20,58 @@ from fmus.support import forget_vanished_modules
 
 forget_vanished_modules()     # before our packages: see its docstring
 
-from pythonfmu import DefaultExperiment
+import pythonfmu
 
 from eppo_blocks import paramfile
-from eppo_blocks.controller.law import UC_NAMES, YC_NAMES, ControllerBlock, ControllerInputError
-from eppo_blocks.controller.params import SCHEMAS, ControllerParams, load_controller_params
-from eppo_blocks.paramfile import ParameterError
-from fmus.support import TableSlave, Var, check_table, parameter_rows
+from eppo_blocks.controller import law
+from eppo_blocks.controller.law import UC_NAMES, YC_NAMES
+from eppo_blocks.controller import params as controller_params
+from eppo_blocks.controller.params import SCHEMAS, load_controller_params
+from fmus import support
+from fmus.support import check_table, once, parameter_rows
 from eppo_blocks import defaults
 
-_DEFAULTS = load_controller_params().flat()
+_DEFAULTS = once(f"{__name__} defaults", load_controller_params).flat()
 
 INPUTS = (
-    Var("psi_cmd", "input", "rad", 0.0, "heading command from north towards east, wrapped to [-pi, pi)"),
-    Var("vh_cmd", "input", "m/s", 0.0, "vertical-speed command (up-positive)"),
-    Var("speed_cmd", "input", "m/s", 0.0, "cruise (horizontal) speed command along the heading"),
-    Var("spray_on", "input", "1", 0.0, "nozzle command (> 0.5 open): feeds the known spray flow into m_hat"),
-    Var("x", "input", "m", 0.0, "measured position north (accepted, not used by the law)"),
-    Var("y", "input", "m", 0.0, "measured position east (accepted, not used by the law)"),
-    Var("h", "input", "m", 0.0, "measured altitude above ground (up-positive)"),
-    Var("vx", "input", "m/s", 0.0, "measured velocity north"),
-    Var("vy", "input", "m/s", 0.0, "measured velocity east"),
-    Var("vh", "input", "m/s", 0.0, "measured vertical speed (up-positive)"),
-    Var("phi", "input", "rad", 0.0, "measured roll angle (ZYX Euler)"),
-    Var("theta", "input", "rad", 0.0, "measured pitch angle (ZYX Euler)"),
-    Var("psi", "input", "rad", 0.0, "measured yaw from north towards east, integrated (not wrapped)"),
-    Var("p", "input", "rad/s", 0.0, "measured body roll rate"),
-    Var("q", "input", "rad/s", 0.0, "measured body pitch rate"),
-    Var("r", "input", "rad/s", 0.0, "measured body yaw rate"),
-    Var("side_speed_cmd", "input", "m/s", 0.0, "side-speed command across the heading reference, right-positive "
+    support.Var("psi_cmd", "input", "rad", 0.0, "heading command from north towards east, wrapped to [-pi, pi)"),
+    support.Var("vh_cmd", "input", "m/s", 0.0, "vertical-speed command (up-positive)"),
+    support.Var("speed_cmd", "input", "m/s", 0.0, "cruise (horizontal) speed command along the heading"),
+    support.Var("spray_on", "input", "1", 0.0, "nozzle command (> 0.5 open): feeds the known spray flow into m_hat"),
+    support.Var("x", "input", "m", 0.0, "measured position north (accepted, not used by the law)"),
+    support.Var("y", "input", "m", 0.0, "measured position east (accepted, not used by the law)"),
+    support.Var("h", "input", "m", 0.0, "measured altitude above ground (up-positive)"),
+    support.Var("vx", "input", "m/s", 0.0, "measured velocity north"),
+    support.Var("vy", "input", "m/s", 0.0, "measured velocity east"),
+    support.Var("vh", "input", "m/s", 0.0, "measured vertical speed (up-positive)"),
+    support.Var("phi", "input", "rad", 0.0, "measured roll angle (ZYX Euler)"),
+    support.Var("theta", "input", "rad", 0.0, "measured pitch angle (ZYX Euler)"),
+    support.Var("psi", "input", "rad", 0.0, "measured yaw from north towards east, integrated (not wrapped)"),
+    support.Var("p", "input", "rad/s", 0.0, "measured body roll rate"),
+    support.Var("q", "input", "rad/s", 0.0, "measured body pitch rate"),
+    support.Var("r", "input", "rad/s", 0.0, "measured body yaw rate"),
+    support.Var("side_speed_cmd", "input", "m/s", 0.0, "side-speed command across the heading reference, right-positive "
                                                "(the commander's position hold at the goal; 0, the start value, leaves "
                                                "the law as without it)"),
 )
 OUTPUTS = (
-    Var("Tm", "output", "N", 0.0, "main-rotor thrust command"),
-    Var("Tt", "output", "N", 0.0, "tail-rotor thrust command"),
-    Var("delta_lon", "output", "rad", 0.0, "longitudinal cyclic command"),
-    Var("delta_lat", "output", "rad", 0.0, "lateral cyclic command"),
-    Var("Ixx_hat", "output", "kg.m2", 0.0, "estimate of the roll inertia Ixx"),
-    Var("Iyy_hat", "output", "kg.m2", 0.0, "estimate of the pitch inertia Iyy"),
-    Var("Izz_hat", "output", "kg.m2", 0.0, "estimate of the yaw inertia Izz"),
-    Var("Ixz_hat", "output", "kg.m2", 0.0, "estimate of the product of inertia Ixz"),
-    Var("m_hat", "output", "kg", 0.0, "estimate of the mass m"),
-    Var("e_phi", "output", "rad", 0.0, "roll tracking error phi - phi_d (against the internal reference)"),
-    Var("e_theta", "output", "rad", 0.0, "pitch tracking error theta - theta_d (against the internal reference)"),
-    Var("e_psi", "output", "rad", 0.0, "heading tracking error wrap(psi - psi_d) (against the internal reference)"),
-    Var("e_z", "output", "m", 0.0, "height tracking error h - z_d (against the internal reference)"),
-    Var("e_vh", "output", "m/s", 0.0, "vertical-speed error vh - vh_cmd (against the raw command)"),
-    Var("e_speed", "output", "m/s", 0.0, "speed error |v_xy| - speed_cmd (against the raw command)"),
-    Var("e_heading", "output", "rad", 0.0, "heading error wrap(psi - psi_cmd) (against the raw command)"),
-    Var("saturated", "output", "1", 0, "1 when a thrust, cyclic or flapping limit acted in this step, else 0"),
+    support.Var("Tm", "output", "N", 0.0, "main-rotor thrust command"),
+    support.Var("Tt", "output", "N", 0.0, "tail-rotor thrust command"),
+    support.Var("delta_lon", "output", "rad", 0.0, "longitudinal cyclic command"),
+    support.Var("delta_lat", "output", "rad", 0.0, "lateral cyclic command"),
+    support.Var("Ixx_hat", "output", "kg.m2", 0.0, "estimate of the roll inertia Ixx"),
+    support.Var("Iyy_hat", "output", "kg.m2", 0.0, "estimate of the pitch inertia Iyy"),
+    support.Var("Izz_hat", "output", "kg.m2", 0.0, "estimate of the yaw inertia Izz"),
+    support.Var("Ixz_hat", "output", "kg.m2", 0.0, "estimate of the product of inertia Ixz"),
+    support.Var("m_hat", "output", "kg", 0.0, "estimate of the mass m"),
+    support.Var("e_phi", "output", "rad", 0.0, "roll tracking error phi - phi_d (against the internal reference)"),
+    support.Var("e_theta", "output", "rad", 0.0, "pitch tracking error theta - theta_d (against the internal reference)"),
+    support.Var("e_psi", "output", "rad", 0.0, "heading tracking error wrap(psi - psi_d) (against the internal reference)"),
+    support.Var("e_z", "output", "m", 0.0, "height tracking error h - z_d (against the internal reference)"),
+    support.Var("e_vh", "output", "m/s", 0.0, "vertical-speed error vh - vh_cmd (against the raw command)"),
+    support.Var("e_speed", "output", "m/s", 0.0, "speed error |v_xy| - speed_cmd (against the raw command)"),
+    support.Var("e_heading", "output", "rad", 0.0, "heading error wrap(psi - psi_cmd) (against the raw command)"),
+    support.Var("saturated", "output", "1", 0, "1 when a thrust, cyclic or flapping limit acted in this step, else 0"),
 )
 PARAMETERS = tuple(row for schema in SCHEMAS for row in parameter_rows(paramfile.describe(schema), _DEFAULTS))
 TABLE = INPUTS + OUTPUTS + PARAMETERS
@@ -81,7 +83,7 @@ _PARAMETER_NAMES = tuple(v.name for v in PARAMETERS)
 assert _INPUT_NAMES == UC_NAMES and _OUTPUT_NAMES == YC_NAMES
 
 
-class BacksteppingController(TableSlave):
+class BacksteppingController(support.TableSlave):
     """Adaptive backstepping flight controller with on-line mass and inertia estimation."""
 
     TABLE = TABLE
@@ -89,11 +91,11 @@ class BacksteppingController(TableSlave):
                    "[phi, theta, psi, z], estimation of [Ixx, Iyy, Izz, Ixz, m] (design.md section 4)")
     author = "eppo-cosim"
     version = "0.1.0"
-    default_experiment = DefaultExperiment(start_time=0.0, stop_time=defaults.STOP_TIME, step_size=defaults.STEP)
+    default_experiment = pythonfmu.DefaultExperiment(start_time=0.0, stop_time=defaults.STOP_TIME, step_size=defaults.STEP)
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
-        self.block: ControllerBlock | None = None
+        self.block: law.ControllerBlock | None = None
         self._inputs = self.reader(_INPUT_NAMES)
 
     def initialise(self):
@@ -107,13 +109,13 @@ class BacksteppingController(TableSlave):
         if self.non_finite(_INPUT_NAMES, inputs) is None:
             self._publish(self._block().outputs(inputs))
 
-    def _block(self) -> ControllerBlock:
+    def _block(self) -> law.ControllerBlock:
         origin = f"BacksteppingController {self.instance_name!r}: parameter"
         try:
-            params = ControllerParams.from_flat({name: self.values[name] for name in _PARAMETER_NAMES}, origin)
-        except ParameterError as exc:
+            params = controller_params.ControllerParams.from_flat({name: self.values[name] for name in _PARAMETER_NAMES}, origin)
+        except paramfile.ParameterError as exc:
             self.reject(f"{origin} {exc.key!r}: {exc.problem}" if exc.key else str(exc))
-        return ControllerBlock(params)
+        return law.ControllerBlock(params)
 
     def advance(self, current_time, step_size):
         if step_size > self.block.params.gains.step_max:
@@ -121,7 +123,7 @@ class BacksteppingController(TableSlave):
                         f"step {step_size:g} s is above step_max = {self.block.params.gains.step_max:g} s")
         try:
             outputs = self.block.step_values(self._inputs(), step_size)
-        except ControllerInputError as exc:
+        except law.ControllerInputError as exc:
             self.reject(f"BacksteppingController {self.instance_name!r} at t={current_time:.6g} s: {exc}")
         self.values.update(zip(_OUTPUT_NAMES, outputs))
         return True

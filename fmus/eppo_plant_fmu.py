@@ -15,61 +15,63 @@ from fmus.support import forget_vanished_modules
 
 forget_vanished_modules()     # before our packages: see its docstring
 
-from pythonfmu import DefaultExperiment
-from pythonfmu.enums import Fmi2Status
+import pythonfmu
+from pythonfmu import enums as fmi2_enums
 
 from eppo_blocks import paramfile
-from eppo_blocks.paramfile import ParameterError
-from eppo_blocks.plant.dynamics import INITIAL_STATE_NAMES, INPUT_NAMES, OUTPUT_NAMES, PlantInputError, advance_floats, initial_state, output_values
-from eppo_blocks.plant.params import SCHEMAS, PlantParams, load_plant_params
-from fmus.support import TableSlave, Var, check_table, parameter_rows
+from eppo_blocks.plant import dynamics
+from eppo_blocks.plant.dynamics import INITIAL_STATE_NAMES, INPUT_NAMES, OUTPUT_NAMES, advance_floats, initial_state, output_values
+from eppo_blocks.plant import params as plant_params
+from eppo_blocks.plant.params import SCHEMAS, load_plant_params
+from fmus import support
+from fmus.support import check_table, once, parameter_rows
 from eppo_blocks import defaults
 
-_DEFAULTS = load_plant_params(defaults.PAYLOAD).flat()
+_DEFAULTS = once(f"{__name__} defaults", load_plant_params, defaults.PAYLOAD).flat()
 
 INPUTS = (
-    Var("Tm", "input", "N", 0.0, "main-rotor thrust"),
-    Var("Tt", "input", "N", 0.0, "tail-rotor thrust (positive to the right for a counter-clockwise main rotor)"),
-    Var("delta_lon", "input", "rad", 0.0, "longitudinal cyclic"),
-    Var("delta_lat", "input", "rad", 0.0, "lateral cyclic"),
-    Var("spray_on", "input", "1", 0.0, "nozzle flow as a fraction of the nominal flow, clipped to [0, 1] (0 closed)"),
-    Var("wind_x", "input", "m/s", 0.0, "wind velocity towards north"),
-    Var("wind_y", "input", "m/s", 0.0, "wind velocity towards east"),
-    Var("wind_h", "input", "m/s", 0.0, "wind velocity upwards"),
+    support.Var("Tm", "input", "N", 0.0, "main-rotor thrust"),
+    support.Var("Tt", "input", "N", 0.0, "tail-rotor thrust (positive to the right for a counter-clockwise main rotor)"),
+    support.Var("delta_lon", "input", "rad", 0.0, "longitudinal cyclic"),
+    support.Var("delta_lat", "input", "rad", 0.0, "lateral cyclic"),
+    support.Var("spray_on", "input", "1", 0.0, "nozzle flow as a fraction of the nominal flow, clipped to [0, 1] (0 closed)"),
+    support.Var("wind_x", "input", "m/s", 0.0, "wind velocity towards north"),
+    support.Var("wind_y", "input", "m/s", 0.0, "wind velocity towards east"),
+    support.Var("wind_h", "input", "m/s", 0.0, "wind velocity upwards"),
 )
 OUTPUTS = (
-    Var("x", "output", "m", 0.0, "position north"),
-    Var("y", "output", "m", 0.0, "position east"),
-    Var("h", "output", "m", 0.0, "altitude above ground (up-positive)"),
-    Var("vx", "output", "m/s", 0.0, "velocity north"),
-    Var("vy", "output", "m/s", 0.0, "velocity east"),
-    Var("vh", "output", "m/s", 0.0, "vertical speed (up-positive)"),
-    Var("phi", "output", "rad", 0.0, "roll angle (ZYX Euler)"),
-    Var("theta", "output", "rad", 0.0, "pitch angle (ZYX Euler)"),
-    Var("psi", "output", "rad", 0.0, "yaw from north towards east, integrated (not wrapped)"),
-    Var("p", "output", "rad/s", 0.0, "body roll rate"),
-    Var("q", "output", "rad/s", 0.0, "body pitch rate"),
-    Var("r", "output", "rad/s", 0.0, "body yaw rate"),
-    Var("a_flap", "output", "rad", 0.0, "longitudinal main-rotor flapping angle"),
-    Var("b_flap", "output", "rad", 0.0, "lateral main-rotor flapping angle"),
-    Var("mass", "output", "kg", 0.0, "total mass (airframe + payload)"),
-    Var("payload", "output", "kg", 0.0, "pesticide left in the tank"),
+    support.Var("x", "output", "m", 0.0, "position north"),
+    support.Var("y", "output", "m", 0.0, "position east"),
+    support.Var("h", "output", "m", 0.0, "altitude above ground (up-positive)"),
+    support.Var("vx", "output", "m/s", 0.0, "velocity north"),
+    support.Var("vy", "output", "m/s", 0.0, "velocity east"),
+    support.Var("vh", "output", "m/s", 0.0, "vertical speed (up-positive)"),
+    support.Var("phi", "output", "rad", 0.0, "roll angle (ZYX Euler)"),
+    support.Var("theta", "output", "rad", 0.0, "pitch angle (ZYX Euler)"),
+    support.Var("psi", "output", "rad", 0.0, "yaw from north towards east, integrated (not wrapped)"),
+    support.Var("p", "output", "rad/s", 0.0, "body roll rate"),
+    support.Var("q", "output", "rad/s", 0.0, "body pitch rate"),
+    support.Var("r", "output", "rad/s", 0.0, "body yaw rate"),
+    support.Var("a_flap", "output", "rad", 0.0, "longitudinal main-rotor flapping angle"),
+    support.Var("b_flap", "output", "rad", 0.0, "lateral main-rotor flapping angle"),
+    support.Var("mass", "output", "kg", 0.0, "total mass (airframe + payload)"),
+    support.Var("payload", "output", "kg", 0.0, "pesticide left in the tank"),
 )
 INITIAL_STATE = (
-    Var("x0", "parameter", "m", 0.0, "initial position north"),
-    Var("y0", "parameter", "m", 0.0, "initial position east"),
-    Var("h0", "parameter", "m", 0.0, "initial altitude above ground"),
-    Var("vx0", "parameter", "m/s", 0.0, "initial velocity north"),
-    Var("vy0", "parameter", "m/s", 0.0, "initial velocity east"),
-    Var("vh0", "parameter", "m/s", 0.0, "initial vertical speed (up-positive)"),
-    Var("phi0", "parameter", "rad", 0.0, "initial roll angle"),
-    Var("theta0", "parameter", "rad", 0.0, "initial pitch angle"),
-    Var("psi0", "parameter", "rad", 0.0, "initial yaw angle"),
-    Var("p0", "parameter", "rad/s", 0.0, "initial roll rate"),
-    Var("q0", "parameter", "rad/s", 0.0, "initial pitch rate"),
-    Var("r0", "parameter", "rad/s", 0.0, "initial yaw rate"),
-    Var("a_flap0", "parameter", "rad", 0.0, "initial longitudinal flapping angle"),
-    Var("b_flap0", "parameter", "rad", 0.0, "initial lateral flapping angle"),
+    support.Var("x0", "parameter", "m", 0.0, "initial position north"),
+    support.Var("y0", "parameter", "m", 0.0, "initial position east"),
+    support.Var("h0", "parameter", "m", 0.0, "initial altitude above ground"),
+    support.Var("vx0", "parameter", "m/s", 0.0, "initial velocity north"),
+    support.Var("vy0", "parameter", "m/s", 0.0, "initial velocity east"),
+    support.Var("vh0", "parameter", "m/s", 0.0, "initial vertical speed (up-positive)"),
+    support.Var("phi0", "parameter", "rad", 0.0, "initial roll angle"),
+    support.Var("theta0", "parameter", "rad", 0.0, "initial pitch angle"),
+    support.Var("psi0", "parameter", "rad", 0.0, "initial yaw angle"),
+    support.Var("p0", "parameter", "rad/s", 0.0, "initial roll rate"),
+    support.Var("q0", "parameter", "rad/s", 0.0, "initial pitch rate"),
+    support.Var("r0", "parameter", "rad/s", 0.0, "initial yaw rate"),
+    support.Var("a_flap0", "parameter", "rad", 0.0, "initial longitudinal flapping angle"),
+    support.Var("b_flap0", "parameter", "rad", 0.0, "initial lateral flapping angle"),
 )
 # Finite admissible range of the initial state, by unit (far beyond any flight of this plant).
 INITIAL_BOUNDS = {"m": 1e6, "m/s": 1e3, "rad": 1e3, "rad/s": 1e3}
@@ -84,18 +86,18 @@ _INITIAL_NAMES = tuple(v.name for v in INITIAL_STATE)
 assert _INPUT_NAMES == INPUT_NAMES and _OUTPUT_NAMES == OUTPUT_NAMES and _INITIAL_NAMES == INITIAL_STATE_NAMES
 
 
-class HelicopterPlant(TableSlave):
+class HelicopterPlant(support.TableSlave):
     """Single-rotor helicopter with rotor flapping and a spraying payload (eppo_blocks.plant.dynamics)."""
 
     TABLE = TABLE
     description = "EPPO helicopter plant: rigid body, first-order flapping, spraying payload (design.md section 2)"
     author = "eppo-cosim"
     version = "0.1.0"
-    default_experiment = DefaultExperiment(start_time=0.0, stop_time=defaults.STOP_TIME, step_size=defaults.STEP)
+    default_experiment = pythonfmu.DefaultExperiment(start_time=0.0, stop_time=defaults.STOP_TIME, step_size=defaults.STEP)
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
-        self.params: PlantParams | None = None
+        self.params: plant_params.PlantParams | None = None
         self.state = None
         self._inputs = self.reader(_INPUT_NAMES)
 
@@ -111,8 +113,8 @@ class HelicopterPlant(TableSlave):
         """The parameters and the initial state the table's values give (rejects bad ones)."""
         origin = f"HelicopterPlant {self.instance_name!r}: parameter"
         try:
-            params = PlantParams.from_flat({row.name: self.values[row.name] for row in PARAMETERS}, origin)
-        except ParameterError as exc:
+            params = plant_params.PlantParams.from_flat({row.name: self.values[row.name] for row in PARAMETERS}, origin)
+        except paramfile.ParameterError as exc:
             self.reject(f"{origin} {exc.key!r}: {exc.problem}" if exc.key else str(exc))
         initial = self.read(_INITIAL_NAMES)
         for row, value in zip(INITIAL_STATE, initial):
@@ -130,7 +132,7 @@ class HelicopterPlant(TableSlave):
         u = self._inputs()
         try:
             self.state = advance_floats(self.state, u, step_size, self.params)
-        except PlantInputError as exc:
+        except dynamics.PlantInputError as exc:
             self.reject(f"HelicopterPlant {self.instance_name!r} at t={current_time:.6g} s: {exc}")
         self._publish()
         if self.values["h"] < 0.0:
@@ -138,7 +140,7 @@ class HelicopterPlant(TableSlave):
             # event (fmi2Discard + fmi2Terminated: FMI's request to end the simulation).
             self.log(f"HelicopterPlant {self.instance_name!r}: ground contact at t={current_time + step_size:.6g} s "
                      f"(h = {self.values['h']:.4g} m, vh = {self.values['vh']:.4g} m/s): the simulation ends here",
-                     Fmi2Status.warning)
+                     fmi2_enums.Fmi2Status.warning)
             return False
         return True
 

@@ -17,37 +17,38 @@ from fmus.support import forget_vanished_modules
 
 forget_vanished_modules()     # before our packages: see its docstring
 
-from pythonfmu import DefaultExperiment
-from pythonfmu.enums import Fmi2Status
+import pythonfmu
+from pythonfmu import enums as fmi2_enums
 
 from eppo_blocks import defaults, paramfile
-from eppo_blocks.paramfile import ParameterError
-from eppo_blocks.wind.field import Gust, Turbulence, WindField
-from eppo_blocks.wind.params import GustSlot, SteadyWind, WindModel, load_wind_model
-from fmus.support import TableSlave, Var, check_table
+from eppo_blocks.wind import field as wind_field
+from eppo_blocks.wind import params as wind_params
+from eppo_blocks.wind.params import load_wind_model
+from fmus import support
+from fmus.support import check_table, once
 
-_MODEL = load_wind_model()
+_MODEL = once(f"{__name__} model", load_wind_model)
 N_GUSTS = int(_MODEL.max_gusts)
 _STEADY_DEFAULTS = {"wind_speed": 0.0, "wind_from": 0.0, "wind_up": 0.0, "turbulence_W20": 0.0,
                     "turbulence_altitude": 3.0, "turbulence_airspeed": 3.0}
 
 
 def _rows(schema, defaults_, prefix=""):
-    return tuple(Var(prefix + name, "parameter", unit, float(defaults_[name]), description)
+    return tuple(support.Var(prefix + name, "parameter", unit, float(defaults_[name]), description)
                  for name, unit, description in paramfile.describe(schema))
 
 
 OUTPUTS = (
-    Var("wind_x", "output", "m/s", 0.0, "wind velocity towards north (steady + gusts + turbulence)"),
-    Var("wind_y", "output", "m/s", 0.0, "wind velocity towards east (steady + gusts + turbulence)"),
-    Var("wind_h", "output", "m/s", 0.0, "wind velocity upwards (steady + gusts + turbulence)"),
+    support.Var("wind_x", "output", "m/s", 0.0, "wind velocity towards north (steady + gusts + turbulence)"),
+    support.Var("wind_y", "output", "m/s", 0.0, "wind velocity towards east (steady + gusts + turbulence)"),
+    support.Var("wind_h", "output", "m/s", 0.0, "wind velocity upwards (steady + gusts + turbulence)"),
 )
-STEADY = _rows(SteadyWind, _STEADY_DEFAULTS)
-SEED = (Var("seed", "parameter", "", 0, "seed of the turbulence's random numbers (integer >= 0; "
+STEADY = _rows(wind_params.SteadyWind, _STEADY_DEFAULTS)
+SEED = (support.Var("seed", "parameter", "", 0, "seed of the turbulence's random numbers (integer >= 0; "
                                        "numpy SeedSequence -> PCG64)"),)
-MODEL = tuple(row for row in _rows(WindModel, paramfile.flatten((_MODEL,))) if row.name != "max_gusts")
+MODEL = tuple(row for row in _rows(wind_params.WindModel, paramfile.flatten((_MODEL,))) if row.name != "max_gusts")
 GUSTS = tuple(row for k in range(1, N_GUSTS + 1)
-              for row in _rows(GustSlot, dict(start=0.0, duration=0.0, north=0.0, east=0.0, up=0.0), f"gust{k}_"))
+              for row in _rows(wind_params.GustSlot, dict(start=0.0, duration=0.0, north=0.0, east=0.0, up=0.0), f"gust{k}_"))
 TABLE = OUTPUTS + STEADY + SEED + MODEL + GUSTS
 check_table(TABLE)
 
@@ -55,7 +56,7 @@ _OUTPUT_NAMES = tuple(v.name for v in OUTPUTS)
 _GUST_FIELDS = ("start", "duration", "north", "east", "up")
 
 
-class WindSource(TableSlave):
+class WindSource(support.TableSlave):
     """Steady wind, 1-cosine gusts and seeded Dryden turbulence (eppo_blocks.wind)."""
 
     TABLE = TABLE
@@ -63,11 +64,11 @@ class WindSource(TableSlave):
                    "seeded (design.md section 8)")
     author = "eppo-cosim"
     version = "0.1.0"
-    default_experiment = DefaultExperiment(start_time=0.0, stop_time=defaults.STOP_TIME, step_size=defaults.STEP)
+    default_experiment = pythonfmu.DefaultExperiment(start_time=0.0, stop_time=defaults.STOP_TIME, step_size=defaults.STEP)
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
-        self.field: WindField | None = None
+        self.field: wind_field.WindField | None = None
         self.start_time = 0.0
         self.sample_time = _MODEL.sample_time
 
@@ -79,23 +80,23 @@ class WindSource(TableSlave):
         origin = f"WindSource {self.instance_name!r}: parameter"
         values = self.values
         try:
-            steady = paramfile.from_mapping(SteadyWind, {v.name: values[v.name] for v in STEADY}, origin)
-            model = paramfile.from_mapping(WindModel, {"max_gusts": N_GUSTS, **{v.name: values[v.name] for v in MODEL}},
+            steady = paramfile.from_mapping(wind_params.SteadyWind, {v.name: values[v.name] for v in STEADY}, origin)
+            model = paramfile.from_mapping(wind_params.WindModel, {"max_gusts": N_GUSTS, **{v.name: values[v.name] for v in MODEL}},
                                            origin)
             gusts = []
             for k in range(1, N_GUSTS + 1):
-                slot = paramfile.from_mapping(GustSlot, {f: values[f"gust{k}_{f}"] for f in _GUST_FIELDS},
+                slot = paramfile.from_mapping(wind_params.GustSlot, {f: values[f"gust{k}_{f}"] for f in _GUST_FIELDS},
                                               f"{origin} gust{k}_")
                 if slot.duration > 0.0:
-                    gusts.append(Gust(slot.start, slot.duration, slot.north, slot.east, slot.up))
-        except ParameterError as exc:
+                    gusts.append(wind_field.Gust(slot.start, slot.duration, slot.north, slot.east, slot.up))
+        except paramfile.ParameterError as exc:
             self.reject(f"{exc.origin} {exc.key!r}: {exc.problem}" if exc.key else str(exc))
         seed = values["seed"]
         if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
             self.reject(f"{origin} 'seed': must be an integer >= 0, got {seed!r}")
-        turbulence = Turbulence(steady.turbulence_W20, steady.turbulence_altitude, steady.turbulence_airspeed, seed)
+        turbulence = wind_field.Turbulence(steady.turbulence_W20, steady.turbulence_altitude, steady.turbulence_airspeed, seed)
         self.sample_time = model.sample_time
-        self.field = WindField(steady.wind_speed, steady.wind_from, steady.wind_up, tuple(gusts), turbulence,
+        self.field = wind_field.WindField(steady.wind_speed, steady.wind_from, steady.wind_up, tuple(gusts), turbulence,
                                dt=model.sample_time, speed_floor=model.speed_floor,
                                altitude_floor=model.altitude_floor)
         self.write(_OUTPUT_NAMES, self.field.at(self.start_time))
@@ -105,7 +106,7 @@ class WindSource(TableSlave):
         if n < 1 or abs(n * self.sample_time - step_size) > 1e-9 * step_size:
             self.log(f"WindSource {self.instance_name!r} at t={current_time:.6g} s: communication step "
                      f"{step_size!r} s is not a multiple of parameter 'sample_time' ({self.sample_time} s)",
-                     Fmi2Status.error)
+                     fmi2_enums.Fmi2Status.error)
             return False
         turbulence = self.field.turbulence
         if turbulence is not None:

@@ -47,6 +47,24 @@ def forget_vanished_modules(packages: Sequence[str] = OUR_PACKAGES) -> list[str]
     return gone
 
 
+_ONCE: dict[str, object] = {}
+
+
+def once(key: str, compute, *args):
+    """``compute(*args)``, computed once per process and ``key`` while this module stays loaded.
+
+    pythonfmu 0.7's fmi2Instantiate executes the FMU script's whole text again (in the imported
+    module's namespace) at every instantiation; the script's module-level work (its parameter
+    files read, its variable table) goes through here so that it is not repeated for nothing
+    (design.md section 11). ``forget_vanished_modules`` drops this module with the others of a
+    deleted extraction, and with it these values. ``compute`` and ``args`` are the script's own
+    names, passed in: a lambda in the executed text would see the first import's globals, not
+    the names the text has just imported again."""
+    if key not in _ONCE:
+        _ONCE[key] = compute(*args)
+    return _ONCE[key]
+
+
 CAUSALITIES = ("parameter", "input", "output", "local")
 
 
