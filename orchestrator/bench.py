@@ -22,7 +22,9 @@ fresh process (its peak memory: the high-water mark of the resident set, and how
 added to it; an engine that crashes there is reported and not timed), then ``repeat`` times
 in this process, round-robin over the engines (a slow spell of the shared machine then falls
 on all of them), so that the ratios are comparable. Figures per engine: wall time (median,
-min, max over the repetitions, from the call that loads the FMUs to the results), real-time
+min, max over the repetitions, from the call that loads the FMUs to the results; each FMU file
+is unzipped and its model description parsed once per process, so in this process's first
+repetition only, which also has the first imports: orchestrator/cosim/extraction.py), real-time
 factor (simulated / wall), microseconds per macro step (wall / steps), ratio of the median
 to (a)'s; and, less sensitive to the other work on a shared machine, the ratios of the
 minima and of the process CPU times (this process's, all its threads; the FMUs run in it).

@@ -13,7 +13,9 @@ section 11), so the variants are child processes taken round-robin, ``repeat`` t
 Each child runs engine (a) (the blocks in-process) and (b) (our master on the FMUs through
 fmpy), alternating their order, after a 0.2 s warm-up flight of each (the process's one-time
 costs are not the flight's), and reports wall and process CPU time per run (the CPU time
-is the steadier figure on a shared machine). The first repetition of ``compiled`` and of
+is the steadier figure on a shared machine). Each FMU file is extracted and its model description
+parsed once per process (orchestrator/cosim/extraction.py): in the warm-up, not in the timed run
+(``COUNTED`` says so in the report). The first repetition of ``compiled`` and of
 ``interpreted`` also saves every recorded signal, for the largest difference between the two
 flights, and the compiled one times each block's ``do_step`` in (a) on the thread's CPU clock (the per-layer
 profile; the clock itself costs about a microsecond per call).
@@ -192,11 +194,19 @@ def bench_kernels(fmu_dir: Path, stop: float, n_steps: int, repeat: int, log=pri
             "n_steps": n_steps}
 
 
+#: what a timed run of (b) includes and what it does not (design.md section 11)
+COUNTED = ("Counted per run of (b): reading the system, instantiating each FMU (pythonfmu executes its script "
+           "again), start values, initialisation, the flight, freeing the instances; not counted: unzipping each "
+           "FMU file and parsing its modelDescription.xml, done once per process for an unchanged file (in the "
+           "warm-up flight here, in a study by each worker's first run).")
+
+
 def format_kernels(section: dict, projection: dict | None = None) -> list[str]:
     """Text lines of the kernels section (for the bench's report)."""
     lines = ["Kernels, compiled vs interpreted (fresh process per run, round-robin; CPU = the child's process time):",
              "| variant | (a) blocks CPU s | (b) FMUs CPU s | (b) wall s | (b) x real time (CPU) | (b) us/step (CPU) | (b)/(a) CPU |",
              "|---|---|---|---|---|---|---|"]
+    lines.insert(1, COUNTED)
     for name, v in section["variants"].items():
         lines.append(f"| {name} | {v['a']['cpu_median_s']:.2f} | {v['b']['cpu_median_s']:.2f} | "
                      f"{v['b']['wall_median_s']:.2f} | {v['b']['x_real_time_cpu']:.0f} | {v['b']['us_per_step_cpu']:.0f} | "
