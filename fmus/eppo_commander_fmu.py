@@ -32,9 +32,15 @@ from fmus import support
 from fmus.support import check_table, once
 from eppo_blocks import defaults
 
-# Defaults: the paper's scenario, flown by the shipped commander (safety layer on, design.md section 3b).
-_DEFAULTS = once(f"{__name__} scenario", load_scenario, "scenario_paper").with_changes(
-    method="shipped").commander_parameter_values()
+
+
+def _shipped_defaults(load):
+    """Defaults: the paper's scenario, flown by the shipped commander (safety layer on, design.md
+    section 3b); ``load`` is passed in, the name this text has just imported (see support.once)."""
+    return load("scenario_paper").with_changes(method="shipped").commander_parameter_values()
+
+
+_DEFAULTS = once(f"{__name__} defaults", _shipped_defaults, load_scenario)
 
 INPUTS = (
     support.Var("x", "input", "m", 0.0, "measured position north"),

@@ -60,6 +60,18 @@ def model_description(path: Path | str, component: str):
         return known[1]
 
 
+def known_description(path: Path | str):
+    """fmpy's model description of an FMU file if this process has read it while unchanged, else None."""
+    try:
+        path = Path(path)
+        key, ident = str(path.resolve()), _identity(path)
+    except OSError:
+        return None
+    with _LOCK:
+        known = _DESCRIPTIONS.get(key)
+        return known[1] if known is not None and known[0] == ident else None
+
+
 def description(path: Path | str, component: str):
     """``(model description, interface)`` of an FMU file, each read once per unchanged file."""
     from orchestrator.cosim.interface import interface_from_description

@@ -222,9 +222,15 @@ def hot_path_functions(slave, names: Sequence[str], keep_gil: bool) -> dict[str,
 
 def fmi_version(path: Path | str) -> str:
     """The fmiVersion attribute of an FMU file's modelDescription.xml ("" if unreadable: the
-    FMI 2.0 path then reports the problem)."""
+    FMI 2.0 path then reports the problem); from the description already read in this process
+    if there is one (orchestrator/cosim/extraction.py), else from the archive's first bytes."""
     import re
     import zipfile
+
+    from orchestrator.cosim.extraction import known_description
+    md = known_description(path)
+    if md is not None:
+        return str(md.fmiVersion)
     try:
         with zipfile.ZipFile(path) as archive, archive.open("modelDescription.xml") as xml:
             head = xml.read(4096).decode("utf-8", errors="replace")
