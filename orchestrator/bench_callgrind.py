@@ -1,6 +1,6 @@
 """Instruction counts per step and per layer of the paper flight (README "Performance").
 
-``python -m orchestrator.bench_callgrind [--fmus DIR] [--engines a,b] [--mode compiled] [--out DIR]``
+``python -m orchestrator.bench_callgrind [--fmus DIR] [--engines a,b] [--mode compiled] [--out DIR] [--setup]``
 runs, under ``valgrind --tool=callgrind``, one child that flies the paper run for 4 s and for
 14 s on each engine (after a 0.2 s warm-up flight), each flight between two ``os.getppid()``
 calls; ``--dump-before=getppid`` makes each flight a profile part of its own. The difference
@@ -46,6 +46,30 @@ def child(fmu_dir: str, engines: list[str]) -> None:
             run()
             os.getppid()                     # ... and ends here
     os.getppid()                             # the interpreter's exit is a part of its own
+
+
+#: --setup: a flight this short after a warm-up run is the set-up of a run (design.md section 11)
+SETUP_STOP = 0.1
+
+
+def child_setup(fmu_dir: str, engines: list[str]) -> None:
+    from orchestrator.bench import Setup, engine_call
+    for key in engines:
+        engine_call(key, Setup(fmu_dir, "", 0.2))()          # imports, first extraction and parse
+    for key in engines:
+        run = engine_call(key, Setup(fmu_dir, "", SETUP_STOP))
+        os.getppid()
+        run()
+        os.getppid()
+    os.getppid()
+
+
+def analyse_setup(out: Path, engines: list[str]) -> dict[str, int]:
+    """Instructions of each engine's short run (its set-up and 5 steps), from the last parts."""
+    parts = sorted(glob.glob(str(out / "cg.out.*")), key=lambda p: int(p.rsplit(".", 1)[1]))
+    last_flight = len(parts) - 2
+    return {key: inclusive(parts[last_flight - 2 * (len(engines) - 1 - i)])["total"]
+            for i, key in enumerate(engines)}
 
 
 def inclusive(path: str) -> dict[str, int]:
@@ -107,11 +131,14 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--mode", default="compiled", choices=("compiled", "interpreted", "auto"),
                         help="EPPO_KERNELS of the child (default compiled)")
     parser.add_argument("--out", default="out/callgrind", help="folder for the profile parts")
+    parser.add_argument("--setup", action="store_true",
+                        help=f"instead: the instructions of one {SETUP_STOP} s run after a warm-up run "
+                             "(a run's set-up and 5 steps)")
     parser.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     engines = [e for e in args.engines.split(",") if e]
     if args.child:
-        child(args.fmus, engines)
+        (child_setup if args.setup else child)(args.fmus, engines)
         return 0
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -119,11 +146,16 @@ def main(argv: list[str] | None = None) -> int:
         os.remove(old)
     command = ["valgrind", "--tool=callgrind", "--dump-before=getppid", f"--callgrind-out-file={out / 'cg.out'}",
                sys.executable, "-m", "orchestrator.bench_callgrind", "--child", "--fmus", str(Path(args.fmus).resolve()),
-               "--engines", ",".join(engines)]
+               "--engines", ",".join(engines)] + (["--setup"] if args.setup else [])
     done = subprocess.run(command, env={**os.environ, "EPPO_KERNELS": args.mode}, capture_output=True, text=True)
     if done.returncode != 0:
         print(done.stderr[-4000:], file=sys.stderr)
         return done.returncode
+    if args.setup:
+        for key, total in analyse_setup(out, engines).items():
+            print(f"engine ({key}), {args.mode} kernels: {total / 1e9:.3f} thousand million instructions "
+                  f"for a {SETUP_STOP} s run after a warm-up run (its set-up and 5 steps)")
+        return 0
     for key, rows in analyse(out, engines).items():
         print(f"engine ({key}), {args.mode} kernels: thousand instructions per 0.02 s step")
         for name, value in rows.items():
