@@ -136,3 +136,29 @@ def test_cached_detour_is_the_planned_route_s_flight(plan, tmp_path):
     # a second call flies nothing (the cache)
     again = _FakeExecutor()
     assert obstacle_free_times(plan, tmp_path, again, None, log=lambda *_: None) == cache and again.specs == []
+
+
+def test_an_interrupted_reference_flight_batch_keeps_what_it_flew_and_shows_progress(plan, tmp_path, monkeypatch):
+    """The cache is written every FLY_REPORT_EVERY flights: an executor that dies at its second
+    flight leaves the first in free_times.json (written every flight here), and the log says how far."""
+    from orchestrator.studies.batch import free_time
+    monkeypatch.setattr(free_time, "FLY_REPORT_EVERY", 1)
+
+    class Dies(_FakeExecutor):
+        def run(self, specs, source):
+            for count, outcome in enumerate(super().run(specs, source)):
+                if count == 1:
+                    raise RuntimeError("worker lost")
+                yield outcome
+
+    lines = []
+    with pytest.raises(RuntimeError, match="worker lost"):
+        free_time.obstacle_free_times(plan, tmp_path, Dies(), None, log=lines.append)
+    kept = free_time.load_free_times(tmp_path)
+    assert len(kept) == 1 and all("free_time_s" in v for v in kept.values()), kept
+    assert any("1/2 obstacle-free flights" in line and "min left" in line for line in lines), lines
+    # the rerun flies only what is missing
+    again = _FakeExecutor()
+    cache = free_time.obstacle_free_times(plan, tmp_path, again, None, log=lambda *_: None)
+    assert {k: cache[k] for k in kept} == kept and len(again.specs) >= 1
+    assert not any(spec.run_id in {v["run_id"] for v in kept.values()} for spec in again.specs)

@@ -36,6 +36,7 @@ import dataclasses
 import hashlib
 import json
 import math
+import time
 from pathlib import Path
 
 from orchestrator.flight.metrics import nominal_time
@@ -124,21 +125,38 @@ def load_free_times(out: Path | str) -> dict:
     return json.loads(path.read_text()) if path.is_file() else {}
 
 
-def _fly(executor, source, pending: dict, cache: dict, log, name: str, what: str) -> dict:
-    """Fly ``pending`` {key: spec}; returns {key: row} of the flights that completed (a failed one is
-    logged and recorded in ``cache`` with its error, never raised)."""
+#: Progress and the cache are written every this many reference flights (a long study shows
+#: it is alive, and an interrupted one keeps the flights it had made).
+FLY_REPORT_EVERY = 25
+
+
+def _write_cache(out: Path, cache: dict) -> None:
+    tmp = out / (FREE_FILE + ".part")
+    tmp.write_text(json.dumps(cache, indent=1, sort_keys=True))
+    tmp.replace(out / FREE_FILE)
+
+
+def _fly(executor, source, pending: dict, cache: dict, log, name: str, what: str, record, save) -> None:
+    """Fly ``pending`` {key: spec}; ``record(key, row)`` each flight that completes into ``cache`` (a
+    failed one is logged and recorded with its error, never raised); progress is logged and
+    ``save()`` called every :data:`FLY_REPORT_EVERY` flights and at the end."""
     if not pending:
-        return {}
+        return
     log(f"{name}: {len(pending)} {what} (cached in {FREE_FILE})")
-    keys, done = list(pending), {}
-    for outcome in executor.run(list(pending.values()), source):
+    keys = list(pending)
+    started = time.monotonic()
+    for count, outcome in enumerate(executor.run(list(pending.values()), source), start=1):
         key, row = keys[outcome.index], outcome.row
         if row.get("status") != "ok":         # recorded, not raised: the study's own runs are kept
             log(f"{name}: {what[:-1] if what.endswith('s') else what} {outcome.run_id} failed: {row.get('error')}")
             cache[key] = {"reached": False, "run_id": outcome.run_id, "error": row.get("error")}
-            continue
-        done[key] = dict(row, run_id=outcome.run_id)
-    return done
+        else:
+            record(key, dict(row, run_id=outcome.run_id))
+        if count % FLY_REPORT_EVERY == 0 or count == len(keys):
+            save()
+            elapsed = time.monotonic() - started
+            log(f"{name}: {count}/{len(keys)} {what}, {elapsed / 60.0:.1f} min elapsed, "
+                f"{elapsed / count * (len(keys) - count) / 60.0:.1f} min left")
 
 
 def obstacle_free_times(plan: Plan, out: Path | str, executor, source, log=print) -> dict:
@@ -166,18 +184,26 @@ def obstacle_free_times(plan: Plan, out: Path | str, executor, source, log=print
         else:
             cache[pkey] = {"planned_time_s": None, "same_as": key, "detour_length_s": 0.0, "run_id": None}
     name = plan.study.name
-    for key, row in _fly(executor, source, free_pending, cache, log, name, "obstacle-free flights").items():
-        cache[key] = {"free_time_s": row["time_to_goal_s"], "reached": bool(row["reached_goal"]), "run_id": row["run_id"]}
-    for key, row in _fly(executor, source, planned_pending, cache, log, name,
-                         "planned-route flights without obstacles").items():
+
+    def save() -> None:
+        for key in planned_pending:                 # a failed planned flight keeps its length allowance
+            if key in cache:
+                cache[key].setdefault("detour_length_s", lengths[key])
+        _write_cache(out, cache)
+
+    def record_free(key: str, row: dict) -> None:
+        cache[key] = {"free_time_s": row["time_to_goal_s"], "reached": bool(row["reached_goal"]),
+                      "run_id": row["run_id"]}
+
+    def record_planned(key: str, row: dict) -> None:
         cache[key] = {"planned_time_s": row["time_to_goal_s"], "reached": bool(row["reached_goal"]),
                       "detour_length_s": lengths[key], "run_id": row["run_id"]}
-    for key in planned_pending:
-        cache[key].setdefault("detour_length_s", lengths[key])
+
+    _fly(executor, source, free_pending, cache, log, name, "obstacle-free flights", record_free, save)
+    _fly(executor, source, planned_pending, cache, log, name, "planned-route flights without obstacles",
+         record_planned, save)
     if free_pending or lengths:
-        tmp = out / (FREE_FILE + ".part")
-        tmp.write_text(json.dumps(cache, indent=1, sort_keys=True))
-        tmp.replace(out / FREE_FILE)
+        save()
     return cache
 
 
