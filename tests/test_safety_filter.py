@@ -16,8 +16,8 @@ import pytest
 
 from eppo_blocks.commander.obstacles import SHAPE_CONE, SHAPE_CUBOID, SHAPE_CYLINDER, Obstacle, signed_clearance
 from eppo_blocks.commander.route_planner import Footprint, footprint, plan_route, point_clearance, segment_clearance
-from eppo_blocks.commander.safety_filter import (arc_min_cos, barrier_constraint, clearance_gradient, filter_velocity,
-                                       heading_speed_limit)
+from eppo_blocks.commander.safety_filter import (arc_min_cos, barrier_constraint, clearance_curvature, clearance_gradient,
+                                       filter_velocity, heading_speed_limit)
 
 
 def random_obstacle(rng, cx=0.0, cy=0.0, spread=30.0):
@@ -91,7 +91,7 @@ def test_heading_speed_limit_holds_on_every_heading_of_the_arc():
 MARGIN, TAU, ALPHA, DT = 1.0, 2.0, 0.6, 0.01
 
 
-def lag_flight(obstacles, start, goal, speed, filtered=True, steps=4000):
+def lag_flight(obstacles, start, goal, speed, filtered=True, steps=4000, curvature=False):
     """A point with v' = (u - v) / TAU (the argument's model) flown at the goal; returns the least
     barrier value, the least clearance and the largest violation of g . u >= b."""
     p, v = np.array(start, float), np.zeros(2)
@@ -102,7 +102,8 @@ def lag_flight(obstacles, start, goal, speed, filtered=True, steps=4000):
         cons = []
         for ob in obstacles:
             c, gx, gy, gz = clearance_gradient(ob, p[0], p[1], 3.0)
-            psi, cst = barrier_constraint(c, gx, gy, gz, v[0], v[1], 0.0, MARGIN, TAU, ALPHA)
+            kappa = clearance_curvature(ob, p[0], p[1], 3.0, v[0], v[1]) if curvature else 0.0
+            psi, cst = barrier_constraint(c, gx, gy, gz, v[0], v[1], 0.0, MARGIN, TAU, ALPHA, kappa)
             worst_psi, worst_c = min(worst_psi, psi), min(worst_c, c)
             cons.append(cst)
         if filtered:
@@ -124,10 +125,11 @@ def random_field(seed):
     return obstacles, start, (110.0, float(rng.uniform(-5, 5))), float(rng.choice([1.0, 3.0, 5.0, 7.0]))
 
 
+@pytest.mark.parametrize("curvature", (False, True))     # with and without the curvature term kappa
 @pytest.mark.parametrize("seed", range(12))
-def test_forward_invariance_with_lag_on_random_fields(seed):
+def test_forward_invariance_with_lag_on_random_fields(seed, curvature):
     obstacles, start, goal, speed = random_field(seed)
-    worst_psi, worst_c, worst_cbf = lag_flight(obstacles, start, goal, speed)
+    worst_psi, worst_c, worst_cbf = lag_flight(obstacles, start, goal, speed, curvature=curvature)
     assert worst_cbf <= 1e-9                        # the filtered command meets every half-plane
     assert worst_psi >= -1e-3, worst_psi            # psi_i >= 0 along the flight (Euler error only)
     assert worst_c >= MARGIN - 1e-3, worst_c        # hence the margin is never crossed

@@ -8,11 +8,16 @@ with lag allowance (an exponential / high-order CBF: Nguyen & Sreenath 2016, Xia
 
     psi_i = c_i - margin + tau * dc_i/dt,    dc_i/dt = g_h . v_h + g_z v_h_up   (measured v)
 
-has d psi_i/dt = g_h . u + g_z vh + tau * (v . Hess c_i . v) >= g_h . u + g_z vh for convex
-areas (Hess c_i >= 0 outside a convex set). Keeping d psi_i/dt >= -alpha psi_i therefore
-asks for the half-plane condition on u::
+has d psi_i/dt = g_h . u + g_z vh + tau * (v . Hess c_i . v) >= g_h . u + g_z vh + tau kappa_i for convex
+areas, kappa_i (:func:`clearance_curvature`) the curvature term where it is known exactly (beside a round
+side or a vertical edge: |v_t|^2 / r, v_t the horizontal velocity across the gradient, r the distance from
+the axis or edge, times sin(alpha) on a cone's side) and 0 elsewhere (Hess c_i >= 0 outside a convex set,
+so 0 is a lower bound). The term is what lets a helicopter pass an area tangentially at speed: without it
+the barrier treats the closing speed of a passing flight as if it went on, and crawls through gaps whose
+straight line keeps metres of clearance (design.md section 3c). Keeping d psi_i/dt >= -alpha psi_i
+therefore asks for the half-plane condition on u::
 
-    g_h,i . u >= b_i = -alpha psi_i - g_z,i vh
+    g_h,i . u >= b_i = -alpha psi_i - g_z,i vh - tau kappa_i
 
 and {psi_i >= 0} is forward invariant; psi_i >= 0 gives dc_i/dt >= -(c_i - margin)/tau, hence
 c_i - margin >= (c_i(0) - margin) exp(-t / tau) > 0: the margin is never crossed.
@@ -32,7 +37,7 @@ from __future__ import annotations
 import math
 from typing import Sequence
 
-from eppo_blocks.commander.obstacles import SHAPE_CONE, SHAPE_CYLINDER, Obstacle, cuboid_local
+from eppo_blocks.commander.obstacles import SHAPE_CONE, SHAPE_CUBOID, SHAPE_CYLINDER, Obstacle, cuboid_local
 
 Constraint = tuple[float, float, float]   # (g_x, g_y, b): g_x u_x + g_y u_y >= b
 
@@ -77,11 +82,52 @@ def clearance_gradient(ob: Obstacle, x: float, y: float, h: float) -> tuple[floa
     return c, ch * gu - sh * gw, sh * gu + ch * gw, gz
 
 
+def clearance_curvature(ob: Obstacle, x: float, y: float, h: float, vx: float, vy: float) -> float:
+    """kappa = v . Hess c . v (horizontal v) where the clearance's Hessian is known exactly, 0 elsewhere (module docstring).
+
+    Beside a cylinder's side (below its top, outside its radius): c = r - R, Hess c = (I - e e^T) / r,
+    so kappa = |v_t|^2 / r with v_t the horizontal velocity across e (r the distance from the axis).
+    Beside a cone's side: c = r sin(alpha) + dz cos(alpha), kappa = sin(alpha) |v_t|^2 / r. Beside a
+    cuboid's vertical edge (outside both faces, below the top): c = the horizontal distance d to the
+    edge, kappa = |v_t|^2 / d. Elsewhere (flat faces: kappa = 0; above the top: a lower bound 0)."""
+    dx, dy = x - ob.x, y - ob.y
+    dz = h - ob.height
+    if dz > 0.0:
+        return 0.0
+    if ob.shape == SHAPE_CUBOID:
+        u, w = cuboid_local(ob, dx, dy)
+        qu, qw = abs(u) - 0.5 * ob.width, abs(w) - 0.5 * ob.length
+        if qu <= 0.0 or qw <= 0.0:
+            return 0.0
+        d = math.hypot(qu, qw)
+        ch, sh = math.cos(ob.heading), math.sin(ob.heading)
+        gu, gw = math.copysign(qu, u) / d, math.copysign(qw, w) / d
+        ex, ey = ch * gu - sh * gw, sh * gu + ch * gw
+        gain = 1.0
+    else:
+        d = math.hypot(dx, dy)
+        if d <= 0.0:
+            return 0.0
+        ex, ey = dx / d, dy / d
+        if ob.shape == SHAPE_CONE:
+            ca, sa = math.cos(ob.alpha), math.sin(ob.alpha)
+            if d * ca - dz * sa < 0.0:               # nearest point the apex: not the side's formula
+                return 0.0
+            gain = sa
+        else:                                        # cylinder
+            if d <= ob.radius:
+                return 0.0
+            gain = 1.0
+    vt = -ey * vx + ex * vy                          # horizontal velocity across the gradient
+    return gain * vt * vt / d
+
+
 def barrier_constraint(c: float, gx: float, gy: float, gz: float, vx: float, vy: float, vh: float,
-                       margin: float, tau: float, alpha: float) -> tuple[float, Constraint]:
-    """(psi, (g_x, g_y, b)) of one obstacle: psi = c - margin + tau (g . v), b = -alpha psi - g_z vh."""
+                       margin: float, tau: float, alpha: float, kappa: float = 0.0) -> tuple[float, Constraint]:
+    """(psi, (g_x, g_y, b)) of one obstacle: psi = c - margin + tau (g . v), b = -alpha psi - g_z vh - tau kappa
+    (kappa: :func:`clearance_curvature`, or 0, the former bound)."""
     psi = c - margin + tau * (gx * vx + gy * vy + gz * vh)
-    return psi, (gx, gy, -alpha * psi - gz * vh)
+    return psi, (gx, gy, -alpha * psi - gz * vh - tau * kappa)
 
 
 def _violation(u: tuple[float, float], constraints: Sequence[Constraint]) -> float:

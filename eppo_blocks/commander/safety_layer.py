@@ -44,7 +44,8 @@ from eppo_blocks.commander.obstacles import CLASS_NONE, CLASS_TALL, SHAPE_CONE, 
 from eppo_blocks.commander.potential import NO_FORCE, improved_force, traditional_force
 from eppo_blocks.commander.route_planner import clear_waypoints, footprint, footprint_clearance, plan_route
 from eppo_blocks.commander.spray_logic import nearest_planned_segment, route_indices
-from eppo_blocks.commander.safety_filter import barrier_constraint, clearance_gradient, filter_velocity, heading_speed_limit
+from eppo_blocks.commander.safety_filter import (barrier_constraint, clearance_curvature, clearance_gradient, filter_velocity,
+                                                 heading_speed_limit)
 
 if TYPE_CHECKING:
     from eppo_blocks.commander.avoidance import AvoidanceCommanderBlock
@@ -423,7 +424,9 @@ class SafetyLayer:
             if s.alpha * (lower - margin - s.tau_lag * speed) - abs(vh) - push >= u_cap:
                 continue
             cl, gx, gy, gz = clearance_gradient(ob, x, y, h)
-            _, (cx, cy, b) = barrier_constraint(cl, gx, gy, gz, vx, vy, vh, margin, s.tau_lag, s.alpha)
+            # the curvature term of d psi/dt (a tangential pass at speed; design.md section 3c), if switched on
+            kappa = clearance_curvature(ob, x, y, h, vx, vy) if s.barrier_curvature else 0.0
+            _, (cx, cy, b) = barrier_constraint(cl, gx, gy, gz, vx, vy, vh, margin, s.tau_lag, s.alpha, kappa)
             # d psi/dt >= g . u + tau g . d: a disturbance towards the area (g . d < 0) is made up by u;
             # one away from it is not counted on (the estimate lags).
             out.append((cx, cy, b + s.tau_lag * max(0.0, -(cx * dist[0] + cy * dist[1]))))

@@ -30,6 +30,9 @@ class SafetyConstants:
     observer_time: float = param("s", "[S1][S5] time constant of the disturbance observer: the low-pass of the "
                                  "residual of the lag model v' = (u - v) / tau_lag + d (wind, model mismatch)",
                                  min=0.0, min_open=True, max=100.0)
+    barrier_curvature: float = param("1", "[S1] 1: the barriers count the exactly known curvature term of d psi/dt "
+                                     "(a tangential pass beside a round side or vertical edge; design.md section 3c); "
+                                     "0: the term's lower bound 0", min=0.0, max=1.0, integer=True)
     plan_buffer: float = param("m", "[S3] route planner: inflation of the tall obstacles' safety areas beyond "
                                "the margin, plus plan_time * cruise_speed", min=0.0, max=100.0)
     plan_time: float = param("s", "[S3][S5] route planner: speed-aware part of the inflation (times the "
