@@ -15,47 +15,9 @@ import sys
 
 import pytest
 
-from fmi_host import BAD_PARAMETERS, FMI_DISCARD, FMI_ERROR, FMI_OK, FMI_WARNING, errors, run_host
+from fmi_host import BAD_PARAMETERS, FMI_DISCARD, FMI_ERROR, FMI_OK, FMI_WARNING, errors, fmi2_host_program, run_host
 
-# A minimal host: instantiate with debug logging off and our own logger callback; the test's
-# `scenario` code runs with `s` (the slave), `vr` (name -> value reference), `call` (status of
-# an FMI call, never raising) and `log` (the messages the host's logger received).
-HOST = r'''
-import json, sys, math
-from fmpy import read_model_description, extract
-from fmpy.fmi1 import FMICallException
-from fmpy.fmi2 import (FMU2Slave, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, fmi2CallbackAllocateMemoryTYPE,
-                       fmi2CallbackFreeMemoryTYPE, calloc, free)
-path, cycles = sys.argv[1], int(sys.argv[2])
-md = read_model_description(path)
-unzip = extract(path)
-vr = {v.name: v.valueReference for v in md.modelVariables}
-log = []
-def logger(env, name, status, category, message):
-    log.append([status, (category or b"").decode(), message.decode()])
-callbacks = fmi2CallbackFunctions()
-callbacks.logger = fmi2CallbackLoggerTYPE(logger)
-callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-def call(fn, *args):
-    try:
-        fn(*args)
-        return 0
-    except FMICallException as exc:
-        return exc.status
-results = []
-for cycle in range(cycles):
-    s = FMU2Slave(guid=md.guid, unzipDirectory=unzip, modelIdentifier=md.coSimulation.modelIdentifier,
-                  instanceName=f"host{cycle}")
-    s.instantiate(loggingOn=False, callbacks=callbacks)
-    del log[:]
-    out = {}
-%s
-    out["log"] = list(log)
-    results.append(out)
-    s.freeInstance()
-print("RESULT " + json.dumps(results))
-'''
+HOST = fmi2_host_program()     # a minimal FMI 2.0 host (tests/fmi_host.py says what scenarios see)
 
 
 def host(fmu, scenario: str, cycles: int = 1) -> list[dict]:

@@ -12,45 +12,9 @@ import math
 
 import pytest
 
-from fmi_host import FMI_ERROR, FMI_OK, errors, run_host
+from fmi_host import FMI_ERROR, FMI_OK, errors, fmi2_host_program, run_host
 
-HOST = r'''
-import json, sys
-from fmpy import read_model_description, extract
-from fmpy.fmi1 import FMICallException
-from fmpy.fmi2 import (FMU2Slave, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, fmi2CallbackAllocateMemoryTYPE,
-                       fmi2CallbackFreeMemoryTYPE, calloc, free)
-path, cycles = sys.argv[1], int(sys.argv[2])
-md = read_model_description(path)
-unzip = extract(path)
-vr = {v.name: v.valueReference for v in md.modelVariables}
-log = []
-def logger(env, name, status, category, message):
-    log.append([status, (category or b"").decode(), message.decode()])
-callbacks = fmi2CallbackFunctions()
-callbacks.logger = fmi2CallbackLoggerTYPE(logger)
-callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-def call(fn, *args):
-    try:
-        fn(*args)
-        return 0
-    except FMICallException as exc:
-        return exc.status
-results = []
-for cycle in range(cycles):
-    s = FMU2Slave(guid=md.guid, unzipDirectory=unzip, modelIdentifier=md.coSimulation.modelIdentifier,
-                  instanceName=f"host{cycle}")
-    s.instantiate(loggingOn=False, callbacks=callbacks)
-    del log[:]
-    out = {}
-%s
-    out["log"] = list(log)
-    out["claimed"] = sys.modules["fmus.support"].CLAIMED
-    results.append(out)
-    s.freeInstance()
-print("RESULT " + json.dumps(results))
-'''
+HOST = fmi2_host_program('    out["claimed"] = sys.modules["fmus.support"].CLAIMED\n')
 
 # The controller: 16 inputs set in varied lists, stepped, 16 outputs read in varied lists (six
 # different lists, so the guard's four remembered ones are replaced and found again).
