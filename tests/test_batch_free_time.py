@@ -162,3 +162,13 @@ def test_an_interrupted_reference_flight_batch_keeps_what_it_flew_and_shows_prog
     cache = free_time.obstacle_free_times(plan, tmp_path, again, None, log=lambda *_: None)
     assert {k: cache[k] for k in kept} == kept and len(again.specs) >= 1
     assert not any(spec.run_id in {v["run_id"] for v in kept.values()} for spec in again.specs)
+
+
+def test_planned_segments_take_the_nozzle_flag_of_the_route_segment_they_detour():
+    from orchestrator.studies.batch.free_time import planned_segment_flags
+    route = ((0.0, 0.0), (100.0, 0.0), (100.0, 20.0), (0.0, 20.0))
+    # two detour points on the first segment, one on the last
+    planned = ((0.0, 0.0), (40.0, 8.0), (60.0, 8.0), (100.0, 0.0), (100.0, 20.0), (50.0, 28.0), (0.0, 20.0))
+    assert planned_segment_flags(route, planned, (True, False, True)) == (True, True, True, False, True, True)
+    assert planned_segment_flags(route, planned, (False, True, False)) == (False, False, False, True, False, False)
+    assert planned_segment_flags(route, route, (True, False, True)) == (True, False, True)

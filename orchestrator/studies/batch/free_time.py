@@ -39,6 +39,7 @@ import math
 import time
 from pathlib import Path
 
+from eppo_blocks.commander.spray_logic import route_indices
 from orchestrator.flight.metrics import nominal_time
 from orchestrator.studies.batch.fields import route_length
 from orchestrator.studies.batch.fields_hard import planned_detour_length
@@ -54,10 +55,27 @@ def free_scenario(spec: RunSpec, route=None):
     """The run's scenario without obstacles, flown by the shipped commander, with a long stop time;
     ``route``: fly these waypoints instead of the mission's route (the planned route)."""
     s = spec.scenario
-    route = tuple(s.route) if route is None else tuple(route)
+    logic = s.spray_logic
+    if route is None:
+        route = tuple(s.route)
+    else:
+        route = tuple(route)
+        if logic is not None:                 # a mission's nozzle flags, carried onto the planned segments
+            logic = dataclasses.replace(logic, segment_spray=planned_segment_flags(s.route, route, logic.segment_spray))
     stop = math.ceil(FREE_STOP_FACTOR * nominal_time(route, s.cruise_speed) + FREE_STOP_PAD)
     return s.with_changes(obstacles=(), obstacle_names=(), method="shipped", stop_time=float(max(stop, s.stop_time)),
-                          route=route, name=f"{s.name}_free")
+                          route=route, name=f"{s.name}_free", spray_logic=logic)
+
+
+def planned_segment_flags(route, planned, flags) -> tuple[bool, ...]:
+    """``flags`` of the route's segments carried onto the planned route's segments: each planned
+    segment between route waypoints r and r + 1 (the plan passes through every route waypoint in
+    order, ``spray_logic.route_indices``) takes route segment r's flag."""
+    indices = route_indices(route, planned)
+    out = []
+    for r, flag in enumerate(flags):
+        out += [bool(flag)] * (indices[r + 1] - indices[r])
+    return tuple(out)
 
 
 def _digest(spec: RunSpec, scenario) -> str:
