@@ -42,7 +42,6 @@ from pathlib import Path
 from eppo_blocks.commander.spray_logic import route_indices
 from orchestrator.flight.metrics import nominal_time
 from orchestrator.studies.batch.fields import route_length
-from orchestrator.studies.batch.fields_hard import planned_detour_length
 from orchestrator.studies.batch.study import Plan, RunSpec
 
 FREE_FILE = "free_times.json"
@@ -134,8 +133,10 @@ def planned_free_spec(spec: RunSpec, index: int, route=None) -> RunSpec:
 
 def detour_time(spec: RunSpec) -> float:
     """(planned route length of the shipped commander - route length) / cruise speed, s: the detour at
-    cruise speed (``detour_length_s``, reported beside the flown allowance; module docstring)."""
-    return planned_detour_length(spec.scenario) / spec.scenario.cruise_speed
+    cruise speed (``detour_length_s``, reported beside the flown allowance; module docstring). The plan is
+    ``fields_hard.planned_detour_length``'s, taken from :func:`planned_route`'s memo, not planned again."""
+    s = spec.scenario
+    return max(0.0, route_length(planned_route(spec)) - route_length(tuple(s.route))) / s.cruise_speed
 
 
 def load_free_times(out: Path | str) -> dict:
