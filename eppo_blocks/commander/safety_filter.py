@@ -27,6 +27,23 @@ half-plane (a 2-D quadratic programme, solved exactly by enumerating active sets
 two constraints). In the safe set (all psi_i >= 0, b_i <= 0) u = 0 is feasible, so the
 programme always has a solution there; outside it, the least-violation candidate is taken.
 
+**Model-state form** (``barrier_model`` = 1, models/safety.toml; docs/design.md section 3c). The
+lag allowance above feeds the *measured* velocity back: between two barriers of normals +-theta the
+vertex's lateral part is ``u_lat = ... - alpha tau v_lat``, a gain alpha tau (1.2 shipped) round a loop
+that also holds the nose's lag, which the first-order model leaves out. The model-state form writes the
+barrier on the commander's own state of the lag model instead, driven by the filter's output u (a
+reference-model barrier, robust to the model's mismatch: Ames et al. 2019, robust CBFs; Kolathaya &
+Ames 2019, input-to-state safety)::
+
+    v_hat' = (u - v_hat) / tau + d_hat     (d_hat the disturbance estimate)
+    psi_i  = c_i - margin + tau (g_h . v_hat + g_z vh)
+
+so that, with e = v - v_hat, ``d psi_i/dt = g_h . u + g_z vh + tau g_h . d_hat + tau v . Hess c . v_hat + g_h . e``.
+The half-plane is the same formula with v_hat in psi and the cross curvature term ``kappa = v . Hess c . v_hat``
+(:func:`clearance_curvature` with w = v_hat: exact where the Hessian is known, else >= -|e|^2 / (4 c)).
+{psi_i >= 0} is invariant up to e (input-to-state safe, ``psi_i >= -sup(-g . e) / alpha``); in the lag
+model driven by the realised command u_r, ``e' = (u_r - u - e) / tau + (d - d_hat)``.
+
 The helicopter flies ``speed_cmd`` along its *heading*, which lags the yaw command.
 :func:`heading_speed_limit` therefore also caps the speed so that every direction between the
 measured yaw and the yaw command (the arc the heading sweeps) meets the half-planes:
@@ -37,7 +54,7 @@ from __future__ import annotations
 import math
 from typing import Sequence
 
-from eppo_blocks.commander.obstacles import SHAPE_CONE, SHAPE_CUBOID, SHAPE_CYLINDER, Obstacle, cuboid_local
+from eppo_blocks.commander.obstacles import SHAPE_CONE, SHAPE_CUBOID, SHAPE_CYLINDER, Obstacle, cuboid_local, signed_clearance
 
 Constraint = tuple[float, float, float]   # (g_x, g_y, b): g_x u_x + g_y u_y >= b
 
@@ -82,23 +99,31 @@ def clearance_gradient(ob: Obstacle, x: float, y: float, h: float) -> tuple[floa
     return c, ch * gu - sh * gw, sh * gu + ch * gw, gz
 
 
-def clearance_curvature(ob: Obstacle, x: float, y: float, h: float, vx: float, vy: float) -> float:
+def clearance_curvature(ob: Obstacle, x: float, y: float, h: float, vx: float, vy: float,
+                        wx: float = math.nan, wy: float = math.nan) -> float:
     """kappa = v . Hess c . v (horizontal v) where the clearance's Hessian is known exactly, 0 elsewhere (module docstring).
 
     Beside a cylinder's side (below its top, outside its radius): c = r - R, Hess c = (I - e e^T) / r,
     so kappa = |v_t|^2 / r with v_t the horizontal velocity across e (r the distance from the axis).
     Beside a cone's side: c = r sin(alpha) + dz cos(alpha), kappa = sin(alpha) |v_t|^2 / r. Beside a
     cuboid's vertical edge (outside both faces, below the top): c = the horizontal distance d to the
-    edge, kappa = |v_t|^2 / d. Elsewhere (flat faces: kappa = 0; above the top: a lower bound 0)."""
+    edge, kappa = |v_t|^2 / d. Elsewhere (flat faces: kappa = 0; above the top: a lower bound 0).
+
+    With a second velocity w (the barrier on the model state, :func:`model_barrier_constraint`) the
+    cross term v . Hess c . w: gain v_t w_t / r where the Hessian is known, else its lower bound
+    -|v - w|^2 / (4 c) (module docstring of the model form; 0 on flat faces, where Hess c = 0)."""
+    cross = not math.isnan(wx)
+    if not cross:
+        wx, wy = vx, vy
     dx, dy = x - ob.x, y - ob.y
     dz = h - ob.height
     if dz > 0.0:
-        return 0.0
+        return _unknown_hessian_bound(ob, x, y, h, vx - wx, vy - wy) if cross else 0.0
     if ob.shape == SHAPE_CUBOID:
         u, w = cuboid_local(ob, dx, dy)
         qu, qw = abs(u) - 0.5 * ob.width, abs(w) - 0.5 * ob.length
         if qu <= 0.0 or qw <= 0.0:
-            return 0.0
+            return 0.0                               # beside a flat face: Hess c = 0 exactly
         d = math.hypot(qu, qw)
         ch, sh = math.cos(ob.heading), math.sin(ob.heading)
         gu, gw = math.copysign(qu, u) / d, math.copysign(qw, w) / d
@@ -112,20 +137,31 @@ def clearance_curvature(ob: Obstacle, x: float, y: float, h: float, vx: float, v
         if ob.shape == SHAPE_CONE:
             ca, sa = math.cos(ob.alpha), math.sin(ob.alpha)
             if d * ca - dz * sa < 0.0:               # nearest point the apex: not the side's formula
-                return 0.0
+                return _unknown_hessian_bound(ob, x, y, h, vx - wx, vy - wy) if cross else 0.0
             gain = sa
         else:                                        # cylinder
             if d <= ob.radius:
-                return 0.0
+                return 0.0                           # below the top inside the radius: inside the area
             gain = 1.0
     vt = -ey * vx + ex * vy                          # horizontal velocity across the gradient
-    return gain * vt * vt / d
+    wt = -ey * wx + ex * wy
+    return gain * vt * wt / d
+
+
+def _unknown_hessian_bound(ob: Obstacle, x: float, y: float, h: float, ex: float, ey: float) -> float:
+    """Lower bound of v . Hess c . w where Hess c is not computed, e = v - w horizontal: for the
+    Euclidean distance c to a convex set 0 <= Hess c <= I / c (the distance's level sets curve at most
+    as a sphere of radius c round the nearest point), so v . H w = ((v+w) H (v+w) - e H e) / 4
+    >= -|e|^2 / (4 c). 0 inside an area (no bound needed there: the barrier is already violated)."""
+    c = signed_clearance(ob, x, y, h)
+    return -(ex * ex + ey * ey) / (4.0 * c) if c > 0.0 else 0.0
 
 
 def barrier_constraint(c: float, gx: float, gy: float, gz: float, vx: float, vy: float, vh: float,
                        margin: float, tau: float, alpha: float, kappa: float = 0.0) -> tuple[float, Constraint]:
     """(psi, (g_x, g_y, b)) of one obstacle: psi = c - margin + tau (g . v), b = -alpha psi - g_z vh - tau kappa
-    (kappa: :func:`clearance_curvature`, or 0, the former bound)."""
+    (kappa: :func:`clearance_curvature`, or 0, the former bound). The model-state form passes v = v_hat
+    and the cross term kappa = v . Hess c . v_hat (module docstring)."""
     psi = c - margin + tau * (gx * vx + gy * vy + gz * vh)
     return psi, (gx, gy, -alpha * psi - gz * vh - tau * kappa)
 

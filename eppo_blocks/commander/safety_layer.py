@@ -172,7 +172,8 @@ class SafetyLayer:
         if norm > speed_nom:
             ux, uy = (ux * speed_nom / norm, uy * speed_nom / norm) if speed_nom > 0.0 else (0.0, 0.0)
         dist = self.disturbance(state.observer, vx, vy, dt)
-        constraints = self.constraints(x, y, h, vx, vy, vh, dist, centre)
+        model = self.model_velocity(state.observer, vx, vy, dist, dt) if s.barrier_model else (vx, vy)
+        constraints = self.constraints(x, y, h, vx, vy, vh, dist, centre, model)
         ux_nom, uy_nom = ux, uy
         ux, uy, _ = filter_velocity(ux, uy, constraints)
         speed_u = math.hypot(ux, uy)
@@ -225,11 +226,12 @@ class SafetyLayer:
             "cross_track": gd.cross_track,
         }
         # the observer's memory: this step's measured velocity, the velocity realised by the command
-        # (speed_cmd along the heading, side_speed_cmd across it) and the estimate
+        # (speed_cmd along the heading, side_speed_cmd across it), the estimate, the barriers' model
+        # state and the filtered command that drives it (model_velocity)
         cx, cy = speed_cmd * math.cos(psi), speed_cmd * math.sin(psi)
         if side_speed_cmd != 0.0:
             cx, cy = cx - side_speed_cmd * math.sin(psi), cy + side_speed_cmd * math.cos(psi)
-        observer = (vx, vy, cx, cy) + dist if dt is not None else state.observer
+        observer = (vx, vy, cx, cy) + dist + model + (ux, uy) if dt is not None else state.observer
         new_state = replace(state, segment=k, goal_reached=reached, side=0,
                             psi_cmd=psi_cmd if dt is not None else state.psi_cmd, observer=observer)
         return Evaluation(outputs, new_state, gd, forces, clearances)
@@ -394,7 +396,7 @@ class SafetyLayer:
         d_k = d_{k-1} + dt / (observer_time + dt) (r - d_{k-1}) (a first-order low-pass, backward Euler:
         a disturbance observer, Ohishi et al. 1987, Chen et al. 2016). (0, 0) before the first step or
         without a step length."""
-        vx0, vy0, ux0, uy0, dx0, dy0 = memory
+        vx0, vy0, ux0, uy0, dx0, dy0 = memory[:6]
         if not dt or not math.isfinite(vx0):
             return (0.0, 0.0)
         tau, T = self.s.tau_lag, self.s.observer_time
@@ -408,14 +410,36 @@ class SafetyLayer:
         k = dt / (T + dt)
         return (dx0 + k * (rx - dx0), dy0 + k * (ry - dy0))
 
-    def constraints(self, x, y, h, vx, vy, vh, dist=(0.0, 0.0), centre=None):
+    def model_velocity(self, memory, vx, vy, dist, dt) -> tuple[float, float]:
+        """[S1] the commander's model state of the lag model (``barrier_model`` = 1, design.md section 3c):
+        v_hat' = (u_{k-1} - v_hat) / tau_lag + d_hat, u_{k-1} the barrier filter's last output (held over
+        the step), d_hat this step's disturbance estimate, integrated exactly over the step (zero-order
+        hold): v_hat_k = w + (v_hat_{k-1} - w) exp(-dt / tau_lag), w = u_{k-1} + tau_lag d_hat. Driven by the
+        filter's command, not by the measured velocity, so that the barriers do not feed the measured
+        velocity back (round the nose's lag). The measured velocity before the first step or with
+        tau_lag = 0 (no lag model); without a step length the state is held."""
+        tau = self.s.tau_lag
+        have = len(memory) >= 10 and math.isfinite(memory[6]) and math.isfinite(memory[8])
+        if not have or tau <= 0.0:
+            return (vx, vy)
+        if not dt:
+            return (memory[6], memory[7])
+        decay = math.exp(-dt / tau)
+        wx, wy = memory[8] + tau * dist[0], memory[9] + tau * dist[1]
+        return (wx + (memory[6] - wx) * decay, wy + (memory[7] - wy) * decay)
+
+    def constraints(self, x, y, h, vx, vy, vh, dist=(0.0, 0.0), centre=None, model=None):
         """The barrier half-planes of the obstacles whose barrier can bind (module docstring), with the
         disturbance estimate's push towards each area added (design.md section 3c: robust barrier).
-        ``centre``: each obstacle's horizontal distance from H (computed here if not given)."""
+        ``centre``: each obstacle's horizontal distance from H (computed here if not given). ``model``: the
+        horizontal velocity the lag allowance is written on (:meth:`model_velocity`; None: the measured
+        one), the curvature term then the cross term v . Hess c . v_hat."""
         p, s = self.block.params, self.s
         if centre is None:
             centre = tuple(math.hypot(x - ob.x, y - ob.y) for ob in p.obstacles)
-        speed = math.sqrt(vx * vx + vy * vy + vh * vh)
+        mx, my = model if model is not None else (vx, vy)
+        cross = mx != vx or my != vy
+        speed = math.sqrt(max(vx * vx + vy * vy, mx * mx + my * my) + vh * vh)
         push = s.tau_lag * math.hypot(dist[0], dist[1])
         u_cap = p.cruise_speed
         out = []
@@ -426,8 +450,13 @@ class SafetyLayer:
                 continue
             cl, gx, gy, gz = clearance_gradient(ob, x, y, h)
             # the curvature term of d psi/dt (a tangential pass at speed; design.md section 3c), if switched on
-            kappa = clearance_curvature(ob, x, y, h, vx, vy) if s.barrier_curvature else 0.0
-            _, (cx, cy, b) = barrier_constraint(cl, gx, gy, gz, vx, vy, vh, margin, s.tau_lag, s.alpha, kappa)
+            if cross:           # model form: v . Hess c . v_hat (its lower bound where not computed, switch off)
+                kappa = clearance_curvature(ob, x, y, h, vx, vy, mx, my)
+                if not s.barrier_curvature:
+                    kappa = min(kappa, 0.0)
+            else:
+                kappa = clearance_curvature(ob, x, y, h, vx, vy) if s.barrier_curvature else 0.0
+            _, (cx, cy, b) = barrier_constraint(cl, gx, gy, gz, mx, my, vh, margin, s.tau_lag, s.alpha, kappa)
             # d psi/dt >= g . u + tau g . d: a disturbance towards the area (g . d < 0) is made up by u;
             # one away from it is not counted on (the estimate lags).
             out.append((cx, cy, b + s.tau_lag * max(0.0, -(cx * dist[0] + cy * dist[1]))))
