@@ -8,7 +8,8 @@
   heading filter) and whose velocity follows speed_cmd along that heading through the lag tau_lag, flown
   by the commander (filter alone, no route layer) at the random fields of the invariance test, keeps the
   stated margin with both forms; without the filter the same flights enter the areas;
-* the form is selectable: barrier_model = 0 is the measured-velocity form, bit for bit.
+* the switch: the half-plane beside a cylinder, by hand, on the measured velocity (the former form) and on the
+  model state (the cross curvature term).
 """
 import math
 from dataclasses import replace
@@ -135,3 +136,29 @@ def test_without_the_filter_the_heading_lag_flights_enter_the_areas(monkeypatch)
         obstacles, start, goal, speed = random_field(seed)
         entered += fly_with_heading_lag(obstacles, start, goal, speed, 1, filtered=False, steps=3000) < 0.0
     assert entered >= 3, entered
+
+
+def test_the_form_switch_selects_the_velocity_of_the_lag_allowance():
+    """barrier_model = 0: psi = c - margin + tau g . v with the measured v and kappa = |v_t|^2 / r (the former
+    half-plane); the model form: psi on v_hat and kappa = v_t w_t / r. Beside a cylinder's side, by hand."""
+    s = scenario(((0, 0), (100, 0)), [dict(shape="cylinder", x=50.0, y=0.0, radius=4.0, height=15.0)], 3.0)
+    layer = AvoidanceCommanderBlock(s.commander_params()).safety_layer
+    c = layer.s
+    x, y, h, vh = 41.0, -3.0, 3.0, 0.2
+    v, w, dist = (2.5, 0.7), (1.9, 1.6), (0.3, 0.4)
+    r = math.hypot(x - 50.0, y)
+    ex, ey = (x - 50.0) / r, y / r
+    margin = layer.margins[0]
+
+    def by_hand(vel, tangential):
+        psi = r - 4.0 - margin + c.tau_lag * (ex * vel[0] + ey * vel[1])
+        b = -c.alpha * psi - c.tau_lag * tangential / r + c.tau_lag * max(0.0, -(ex * dist[0] + ey * dist[1]))
+        return [ex, ey, b]
+
+    vt, wt = -ey * v[0] + ex * v[1], -ey * w[0] + ex * w[1]
+    measured = layer.constraints(x, y, h, v[0], v[1], vh, dist)
+    assert len(measured) == 1 and list(measured[0]) == pytest.approx(by_hand(v, vt * vt), rel=1e-12)
+    assert layer.constraints(x, y, h, v[0], v[1], vh, dist, model=v) == measured
+    model = layer.constraints(x, y, h, v[0], v[1], vh, dist, model=w)
+    assert list(model[0]) == pytest.approx(by_hand(w, vt * wt), rel=1e-12)
+    assert model[0][2] != pytest.approx(measured[0][2], rel=1e-3)
