@@ -22,7 +22,7 @@
  *     valgrind: "Invalid read ... in finalizePythonInterpreter"). An atexit handler registered
  *     after loading the library runs before that library's static destructors and calls
  *     finalizePythonInterpreter first; the later calls then find an empty pointer.
- *  5. fmi2GetReal, fmi2SetReal and fmi2DoStep call our Python slave directly when it offers
+ *  5. fmi2GetReal, fmi2SetReal, fmi2DoStep (and fmi2GetInteger) call our Python slave directly when it offers
  *     itself (guard_python.h): the same Python methods pythonfmu calls, without its per-value
  *     costs. The guard then keeps what pythonfmu 0.7 keeps about the steps and answers
  *     fmi2GetRealStatus(fmi2LastSuccessfulTime) (NaN before the first step; t + h after a step
@@ -291,11 +291,14 @@ __attribute__((noinline)) static fmi2Status py_get_real(Guard *g, const fmi2Valu
     if (!out) {
         status = py_failed(g, "fmi2GetReal", "the slave's get_real");
     } else {
-        if (gpy.List_Size(out) != (ssize_t)nvr) {
+        int tuples = g->py.tuples;
+        ssize_t size = tuples ? gpy.Tuple_Size(out) : gpy.List_Size(out);
+        if (size != (ssize_t)nvr) {
             status = py_failed(g, "fmi2GetReal", "get_real did not give one value per reference");
         } else {
             for (size_t i = 0; i < nvr; i++) {
-                double v = gpy.Float_AsDouble(gpy.List_GetItem(out, (ssize_t)i));
+                GuardPyObject *item = tuples ? gpy.Tuple_GetItem(out, (ssize_t)i) : gpy.List_GetItem(out, (ssize_t)i);
+                double v = gpy.Float_AsDouble(item);
                 if (v == -1.0 && gpy.Err_Occurred()) {
                     status = py_failed(g, "fmi2GetReal", "a value is not a number");
                     break;
@@ -331,6 +334,35 @@ __attribute__((noinline)) static fmi2Status py_set_real(Guard *g, const fmi2Valu
     return finish(g, status);
 }
 
+/* fmi2GetInteger through the slave's get_integer (as pythonfmu: each value read as a C long). */
+__attribute__((noinline)) static fmi2Status py_get_integer(Guard *g, const fmi2ValueReference vr[], size_t nvr,
+                                                            fmi2Integer value[]) {
+    int gil = gpy.GILState_Ensure();
+    fmi2Status status = fmi2OK;
+    GuardPyObject *vrs = gpy_vr_tuple(&g->py, vr, nvr);
+    GuardPyObject *out = vrs ? gpy.Object_CallFunctionObjArgs(g->py.get_integer, vrs, NULL) : NULL;
+    if (!out) {
+        status = py_failed(g, "fmi2GetInteger", "the slave's get_integer");
+    } else {
+        if (gpy.List_Size(out) != (ssize_t)nvr) {
+            status = py_failed(g, "fmi2GetInteger", "get_integer did not give one value per reference");
+        } else {
+            for (size_t i = 0; i < nvr; i++) {
+                long v = gpy.Long_AsLong(gpy.List_GetItem(out, (ssize_t)i));
+                if (v == -1 && gpy.Err_Occurred()) {
+                    status = py_failed(g, "fmi2GetInteger", "a value is not an integer");
+                    break;
+                }
+                value[i] = (fmi2Integer)v;
+            }
+        }
+        gpy.DecRef(out);
+    }
+    py_forward_log(g);
+    gpy.GILState_Release(gil);
+    return finish(g, status);
+}
+
 fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Real value[]) {
     ENTER("fmi2GetReal");
     if (g->py.get_real) return py_get_real(g, vr, nvr, value);
@@ -348,7 +380,11 @@ fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nv
         ENTER("fmi2" #name);                                                                   \
         return finish(g, inner.name(g->c, vr, nvr, value));                                    \
     }
-FORWARD_VALUES(GetInteger, , fmi2Integer)
+fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Integer value[]) {
+    ENTER("fmi2GetInteger");
+    if (g->py.get_integer) return py_get_integer(g, vr, nvr, value);
+    return finish(g, inner.GetInteger(g->c, vr, nvr, value));
+}
 FORWARD_VALUES(GetBoolean, , fmi2Boolean)
 FORWARD_VALUES(GetString, , fmi2String)
 FORWARD_VALUES(SetInteger, const, fmi2Integer)

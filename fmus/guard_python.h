@@ -94,9 +94,11 @@ typedef struct {
 
 #define GUARD_VR_SLOTS 4
 
-/* What a claimed slave gives the guard (new references, dropped by gpy_detach). */
+/* What a claimed slave gives the guard (new references, dropped by gpy_detach); get_integer
+ * only from a slave that offers it (fmi2GetInteger then takes the direct path too). */
 typedef struct {
-    GuardPyObject *get_real, *set_real, *do_step, *log_queue;
+    GuardPyObject *get_real, *set_real, *do_step, *log_queue, *get_integer;
+    int tuples;                     /* protocol 2: get_real gives a tuple (else a list) */
     GuardVrs vrs[GUARD_VR_SLOTS];
     unsigned next_slot;
 } GuardSlave;
@@ -137,6 +139,7 @@ static void gpy_release(GuardSlave *s) {
     if (s->set_real) gpy.DecRef(s->set_real);
     if (s->do_step) gpy.DecRef(s->do_step);
     if (s->log_queue) gpy.DecRef(s->log_queue);
+    if (s->get_integer) gpy.DecRef(s->get_integer);
     for (unsigned k = 0; k < GUARD_VR_SLOTS; k++) {
         if (s->vrs[k].tuple) gpy.DecRef(s->vrs[k].tuple);
         free(s->vrs[k].vr);
@@ -162,7 +165,9 @@ static void gpy_error_text(char *text, size_t size) {
 }
 
 /* Ask fmus.support for the slave this thread has just created (named `name`); 1 if it gave
- * its get_real, set_real, do_step and log queue. Any problem: 0, nothing kept, no error left set. */
+ * its get_real, set_real, do_step and log queue (protocol 2: get_real gives a tuple, and get_integer
+ * comes fifth; fmus.support.claim_for_guard).
+ * Any problem: 0, nothing kept, no error left set. */
 static int gpy_claim(GuardSlave *s, const char *name) {
     memset(s, 0, sizeof *s);
     pthread_once(&gpy_once, gpy_load);
@@ -172,8 +177,17 @@ static int gpy_claim(GuardSlave *s, const char *name) {
     GuardPyObject *module = gpy.Import_ImportModule("fmus.support");
     GuardPyObject *claim = module ? gpy.Object_GetAttrString(module, "claim_for_guard") : NULL;
     GuardPyObject *pyname = claim ? gpy.Unicode_FromString(name) : NULL;
-    GuardPyObject *got = pyname ? gpy.Object_CallFunctionObjArgs(claim, pyname, NULL) : NULL;
-    if (got && got != gpy.None && gpy.Tuple_Size(got) == 4) {
+    /* protocol 2: get_real gives a tuple, get_integer fifth (an fmus.support of before it takes
+     * the name only, and gives protocol 1) */
+    GuardPyObject *two = pyname ? gpy.Long_FromUnsignedLong(2) : NULL;
+    GuardPyObject *got = two ? gpy.Object_CallFunctionObjArgs(claim, pyname, two, NULL) : NULL;
+    if (two) gpy.DecRef(two);
+    if (!got && pyname && gpy.Err_Occurred()) {
+        gpy.Err_Clear();
+        got = gpy.Object_CallFunctionObjArgs(claim, pyname, NULL);
+    }
+    ssize_t offered = got && got != gpy.None ? gpy.Tuple_Size(got) : -1;
+    if (offered == 4 || offered == 5) {
         s->get_real = gpy.Tuple_GetItem(got, 0);
         s->set_real = gpy.Tuple_GetItem(got, 1);
         s->do_step = gpy.Tuple_GetItem(got, 2);
@@ -181,6 +195,11 @@ static int gpy_claim(GuardSlave *s, const char *name) {
         if (s->get_real && s->set_real && s->do_step && s->log_queue && gpy.List_Size(s->log_queue) >= 0) {
             gpy.IncRef(s->get_real), gpy.IncRef(s->set_real), gpy.IncRef(s->do_step), gpy.IncRef(s->log_queue);
             claimed = 1;
+            if (offered == 5) {
+                s->get_integer = gpy.Tuple_GetItem(got, 4);
+                if (s->get_integer) gpy.IncRef(s->get_integer);
+                s->tuples = 1;
+            }
         } else {
             s->get_real = s->set_real = s->do_step = s->log_queue = NULL;
         }

@@ -144,9 +144,12 @@ def offer_to_guard(slave) -> None:
     _UNCLAIMED[threading.get_ident()] = weakref.ref(slave)
 
 
-def claim_for_guard(instance_name: str):
-    """``(get_real, set_real, do_step, log_queue)`` of the slave this thread created last if it is named
-    ``instance_name`` (else None); taken once. Called by fmi2_guard.c only.
+def claim_for_guard(instance_name: str, protocol: int = 1):
+    """The methods of the slave this thread created last if it is named ``instance_name`` (else
+    None); taken once. Called by fmi2_guard.c only (fmus/guard_python.h). ``protocol`` is what the
+    binary knows: 1, ``(get_real, set_real, do_step, log_queue)``; 2 (this tree's binary), the
+    same with a get_real that gives a tuple (:meth:`TableSlave.get_real_tuple`) and ``get_integer``
+    fifth. A binary built before protocol 2 passes the name only.
     ``EPPO_GUARD_DIRECT=0`` offers nothing: every call then goes through pythonfmu."""
     global CLAIMED
     ref = _UNCLAIMED.pop(threading.get_ident(), None)
@@ -154,6 +157,8 @@ def claim_for_guard(instance_name: str):
     if slave is None or slave.instance_name != instance_name or os.environ.get("EPPO_GUARD_DIRECT", "1") == "0":
         return None
     CLAIMED += 1
+    if protocol == 2:
+        return slave.get_real_tuple, slave.set_real, slave.do_step, slave.log_queue, slave.get_integer
     return slave.get_real, slave.set_real, slave.do_step, slave.log_queue
 
 
@@ -330,6 +335,16 @@ class TableSlave(Fmi2Slave):
                 return self._get_slow(vrs, Real, float, math.nan)
             getter = self._cache(self._get_cache, key, values_getter([names[vr] for vr in key]))
         return list(map(float, getter(self.values)))
+
+    def get_real_tuple(self, vrs):
+        """:meth:`get_real` as a tuple, for fmi2_guard.c (which reads each value as a C double, as
+        pythonfmu reads get_real's floats): no list and no float() per value on the cached path."""
+        if self.mode == INITIALISATION:
+            self._refresh_preview()
+        getter = self._get_cache.get(vrs)
+        if getter is None:
+            return tuple(self.get_real(vrs))
+        return getter(self.values)
 
     def set_real(self, vrs, values):
         key = tuple(vrs)

@@ -30,7 +30,7 @@ FUNCTIONS = {
     "fmi2GetInteger": r"^fmi2GetInteger$", "ffi_call": r"^ffi_call$", "ctypes": r"^PyCFuncPtr_call$",
     # our guard's direct path to the slave (fmus/guard_python.h), in place of pythonfmu's calls
     "direct doStep": r"^py_do_step(\.\w+)*$", "direct getReal": r"^py_get_real(\.\w+)*$",
-    "direct setReal": r"^py_set_real(\.\w+)*$",
+    "direct setReal": r"^py_set_real(\.\w+)*$", "direct getInteger": r"^py_get_integer(\.\w+)*$",
     "collector": r"^gc_collect_main$",
 }
 
@@ -97,7 +97,7 @@ def layers(per_step: dict[str, float]) -> dict[str, float]:
     if do_step:
         # pythonfmu's functions, or our guard's direct ones (EPPO_GUARD_DIRECT=0: pythonfmu's)
         fmi_get_set = (g("fmi2SetReal", 0.0) + g("fmi2GetReal", 0.0) + g("fmi2GetInteger", 0.0)
-                       + g("direct getReal", 0.0) + g("direct setReal", 0.0))
+                       + g("direct getReal", 0.0) + g("direct setReal", 0.0) + g("direct getInteger", 0.0))
         rows["FMU doStep outside the kernels"] = do_step - kernels
         rows["FMI get/set"] = fmi_get_set
         rows["other FMI calls"] = g("ffi_call", 0.0) - do_step - fmi_get_set

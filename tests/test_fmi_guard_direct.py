@@ -1,4 +1,4 @@
-"""fmi2GetReal/fmi2SetReal through the guard's direct path to the Python slave (fmus/guard_python.h,
+"""fmi2GetReal/fmi2SetReal/fmi2GetInteger through the guard's direct path to the Python slave (fmus/guard_python.h,
 design.md section 11 "The FMI path") give what pythonfmu's own path gives: the same values, the
 same statuses, the same log lines; across many different lists of value references (the guard
 remembers four), after fmi2Reset (a new Python slave) and for refused references.
@@ -26,7 +26,7 @@ CONTROLLER = '''
     s.setupExperiment(startTime=0.0); s.enterInitializationMode()
     out["init"] = s.getReal([vr[n] for n in outs])                 # outputs valid in initialisation mode
     s.exitInitializationMode()
-    rows = []
+    rows, ints = [], []
     for k in range(12):
         values = [0.3 + 0.01 * k, 0.2, 1.5 + 0.1 * k, 1.0, 5.0, -3.0, 10.0 + 0.01 * k, 1.2, -0.4, 0.05,
                   0.01, -0.02, 0.3, 0.001 * k, -0.002, 0.003]
@@ -40,7 +40,10 @@ CONTROLLER = '''
         rows.append(s.getReal([vr[n] for n in outs]))
         rows.append(s.getReal([vr[outs[k % len(outs)]]]))
         rows.append(s.getReal([vr[n] for n in outs[::-1][:k + 1]]))
+        ints.append(s.getInteger([vr["saturated"]] * (1 + k % 2)))  # fmi2GetInteger: direct path too
     out["rows"] = rows
+    out["ints"] = ints
+    out["bad_get_integer"] = call(s.getInteger, [vr["saturated"], vr["Tm"]])   # Tm is a Real
     out["inputs_back"] = s.getReal([vr[n] for n in ins])
     out["bad_get"] = call(s.getReal, [vr["Tm"], vr["saturated"]])    # saturated is an Integer
     out["bad_set"] = call(s.setReal, [vr["hm"]], [0.3])              # a fixed parameter, initialised
@@ -86,6 +89,9 @@ def test_direct_path_gives_pythonfmus_values_statuses_and_log(built_fmus, monkey
         messages = errors(d)
         assert any("'saturated'" in m and "value reference" in m for m in messages), d["log"]
         assert any("hm" in m and "cannot be set" in m for m in messages), d["log"]
+        assert [len(i) for i in d["ints"]] == [1, 2] * 6 and all(v in (0, 1) for i in d["ints"] for v in i)
+        assert d["bad_get_integer"] == FMI_ERROR
+        assert any("'Tm'" in m and "as Integer" in m for m in messages), d["log"]
 
 
 def test_direct_path_follows_reset_to_the_new_slave(built_fmus, monkeypatch):

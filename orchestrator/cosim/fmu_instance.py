@@ -5,6 +5,7 @@ the simulation time and the FMU's own log lines, so that nothing is lost on the 
 """
 from __future__ import annotations
 
+import re
 import shutil
 from dataclasses import dataclass
 from pathlib import Path
@@ -174,16 +175,32 @@ class FmuInstance:
             raise KeyError(f"FMU {self.name!r} ({self.path.name}) has no variable {name!r}") from None
 
     def set(self, values: Mapping[str, float], time: float | None = None) -> None:
+        """Set ``values`` by name: one fmi2SetXXX call per FMI type with all its references (a
+        paper flight's commander has over a thousand parameters; a call each was a fifth of the
+        FMU engine's set-up, design.md section 11). Every name is checked before any call. A
+        failing call is not repeated variable by variable (after fmi2Error, FMI 2.0 allows only
+        fmi2Reset or fmi2FreeInstance): its :class:`FmuError` names the variable when the call
+        had one, else those of the call's variables that the FMU's log lines of the call name
+        (:func:`set_call_name`)."""
+        groups: dict[str, tuple[list[str], list[int], list]] = {}
         for name, value in values.items():
             var = self.variables.get(name)
             if var is None:
                 raise KeyError(f"FMU {self.name!r} ({self.path.name}) has no variable {name!r}")
-            setter = {"Real": self.slave.setReal, "Integer": self.slave.setInteger,
-                      "Enumeration": self.slave.setInteger, "Boolean": self.slave.setBoolean,
-                      "String": self.slave.setString}[var.type]
-            if var.type == "String":             # fmpy encodes the str itself
+            kind = _SETTER_KIND[var.type]
+            if kind == "String":                 # fmpy encodes the str itself
                 value = value.decode() if isinstance(value, bytes) else str(value)
-            self.call(f"set {name}", time, lambda: setter([var.valueReference], [value]))
+            names, vrs, numbers = groups.setdefault(kind, ([], [], []))
+            names.append(name)
+            vrs.append(var.valueReference)
+            numbers.append(value)
+        for kind, (names, vrs, numbers) in groups.items():
+            setter = getattr(self.slave, f"set{kind}")
+            logged = len(self.log_lines)
+            try:
+                setter(vrs, numbers)
+            except FMICallException as exc:
+                self.call(set_call_name(kind, names, self.log_lines[logged:]), time, lambda: _raise(exc))
 
     def get_reals(self, names: Sequence[str], time: float | None = None) -> list[float]:
         vrs = [self.vr(n) for n in names]
@@ -224,6 +241,26 @@ class FmuInstance:
                 del _LOG_LINES[self.name]
             if remove:
                 shutil.rmtree(self.unzip_dir, ignore_errors=True)
+
+
+_SETTER_KIND = {"Real": "Real", "Integer": "Integer", "Enumeration": "Integer", "Boolean": "Boolean",
+                "String": "String"}          # fmpy's set<kind>: an enumeration is set as an Integer
+
+
+def _raise(exc: BaseException):
+    raise exc
+
+
+def set_call_name(kind: str, names: Sequence[str], log: Sequence[str]) -> str:
+    """How an error names a failed set of ``names`` in one call: ``set <name>`` for one variable;
+    else those of them that the FMU's log lines of the call name, or the first few and how many."""
+    if len(names) == 1:
+        return f"set {names[0]}"
+    named = [n for n in names if any(re.search(rf"(?<![\w.]){re.escape(n)}(?![\w.])", line) for line in log)]
+    if named:
+        return f"set {', '.join(named)} (in one set{kind} call of {len(names)} values)"
+    shown = ", ".join(names[:5]) + (", ..." if len(names) > 5 else "")
+    return f"set{kind} of {len(names)} values ({shown}; the FMU's log names none of them)"
 
 
 def read_description(path: Path, component: str):

@@ -42,6 +42,11 @@ class _TypedPort:
         self.count = ctypes.c_size_t(self.n)            # the call's nvr, converted once
         self.index = np.array(signal_index, dtype=np.intp)
         self.scratch = np.zeros(self.n)
+        # The call's arguments as ctypes "cparam" objects, made once: ctypes passes a cparam as
+        # it is, where each ctypes instance would cost it a new cparam (about 300 instructions)
+        # at every call. byref keeps the arrays alive; from_param converts nvr once.
+        self.args = (ctypes.byref(self.vrs), ctypes.c_size_t.from_param(self.n), ctypes.byref(self.values))
+        self.typed_args = (self.vrs, self.count, self.values)     # for functions that declare argtypes
 
 
 class FmuRuntime:
@@ -69,6 +74,7 @@ class FmuRuntime:
         self._watched: list[_TypedPort] = []
         slave = self.instance.slave
         self._component = ctypes.c_void_p(slave.component)
+        self._component_arg = ctypes.c_void_p.from_param(slave.component)  # a cparam: see _TypedPort.args
         self._time, self._step = ctypes.c_double(), ctypes.c_double()   # doStep's arguments, set per call
         raw = getattr(slave, "_functions", None) or {}      # fmpy's ctypes functions, if it has them
         if raw:
@@ -89,6 +95,8 @@ class FmuRuntime:
         self._set = {t: fn(name) for t, name in _SET_NAME.items()}
         self._get = {t: fn(name) for t, name in _GET_NAME.items()}
         self._do_step = fn("fmi2DoStep")
+        if not raw:                      # fmpy's checked methods convert by their argtypes: ctypes objects
+            self._component_arg = self._component
 
     # -- wiring -----------------------------------------------------------------------------
     def wire(self, inputs: Mapping[str, int], outputs: Mapping[str, int]) -> None:
@@ -110,6 +118,8 @@ class FmuRuntime:
         ports = []
         for fmi_type, (vrs, slots) in groups.items():
             port = _TypedPort(fmi_type, vrs, slots)
+            if self._component_arg is self._component:
+                port.args = port.typed_args
             ports.append((port, functions[fmi_type]))
         return ports
 
@@ -128,20 +138,23 @@ class FmuRuntime:
         self.instance.exit(start_time)
 
     def set_inputs(self, signals: np.ndarray, time: float) -> None:
-        comp = self._component
+        comp = self._component_arg
         for port, setter in self._inputs:
+            # take(..., out, "clip") copies straight into the buffer: half the time of
+            # view[:] = signals[index] (which makes a new array), a third of take's default mode
+            # (which buffers out= for its bounds check); the slots are the plan's, all in range
             if port.type == "Real":
-                port.view[:] = signals[port.index]          # (faster than np.take(..., out=) at this size)
+                signals.take(port.index, None, port.view, "clip")
             else:
-                np.take(signals, port.index, out=port.scratch)
+                signals.take(port.index, None, port.scratch, "clip")
                 port.view[:] = np.rint(port.scratch) if port.type != "Boolean" else port.scratch != 0
-            status = setter(comp, port.vrs, port.count, port.values)
+            status = setter(comp, *port.args)
             if status > _FMI2_WARNING:
                 self._failed(f"set inputs ({port.type})", _SET_NAME[port.type], status, time)
 
     def step(self, time: float, step: float) -> None:
         self._time.value, self._step.value = time, step
-        status = self._do_step(self._component, self._time, self._step, 1)
+        status = self._do_step(self._component_arg, self._time, self._step, 1)
         if status > _FMI2_WARNING:
             if status == _FMI2_DISCARD:
                 asked, last = self.instance.terminate_requested()
@@ -158,9 +171,9 @@ class FmuRuntime:
         self._get_into(self._watched, out, "get recorded variables", time)
 
     def _get_into(self, ports, dest: np.ndarray, what: str, time: float) -> None:
-        comp = self._component
+        comp = self._component_arg
         for port, getter in ports:
-            status = getter(comp, port.vrs, port.count, port.values)
+            status = getter(comp, *port.args)
             if status > _FMI2_WARNING:
                 self._failed(f"{what} ({port.type})", _GET_NAME[port.type], status, time)
             dest[port.index] = port.view
