@@ -75,7 +75,8 @@ class FmuRuntime:
         slave = self.instance.slave
         self._component = ctypes.c_void_p(slave.component)
         self._component_arg = ctypes.c_void_p.from_param(slave.component)  # a cparam: see _TypedPort.args
-        self._time, self._step = ctypes.c_double(), ctypes.c_double()   # doStep's arguments, set per call
+        self._time = ctypes.c_double()             # doStep's time, set per call
+        self._step_value, self._step_arg = None, None    # its step and the step's cparam, kept while it repeats
         raw = getattr(slave, "_functions", None) or {}      # fmpy's ctypes functions, if it has them
         if raw:
             raw = hot_path_functions(slave, [*_SET_NAME.values(), *_GET_NAME.values(), "fmi2DoStep"],
@@ -120,6 +121,7 @@ class FmuRuntime:
             port = _TypedPort(fmi_type, vrs, slots)
             if self._component_arg is self._component:
                 port.args = port.typed_args
+            port.call = (self._component_arg, *port.args)      # the whole argument tuple, passed as is
             ports.append((port, functions[fmi_type]))
         return ports
 
@@ -138,7 +140,6 @@ class FmuRuntime:
         self.instance.exit(start_time)
 
     def set_inputs(self, signals: np.ndarray, time: float) -> None:
-        comp = self._component_arg
         for port, setter in self._inputs:
             # take(..., out, "clip") copies straight into the buffer: half the time of
             # view[:] = signals[index] (which makes a new array), a third of take's default mode
@@ -148,13 +149,17 @@ class FmuRuntime:
             else:
                 signals.take(port.index, None, port.scratch, "clip")
                 port.view[:] = np.rint(port.scratch) if port.type != "Boolean" else port.scratch != 0
-            status = setter(comp, *port.args)
+            status = setter(*port.call)
             if status > _FMI2_WARNING:
                 self._failed(f"set inputs ({port.type})", _SET_NAME[port.type], status, time)
 
     def step(self, time: float, step: float) -> None:
-        self._time.value, self._step.value = time, step
-        status = self._do_step(self._component_arg, self._time, self._step, 1)
+        if step != self._step_value:         # a component's step is the same at every call
+            self._step_value = step
+            self._step_arg = (ctypes.c_double.from_param(step) if self._component_arg is not self._component
+                              else ctypes.c_double(step))
+        self._time.value = time
+        status = self._do_step(self._component_arg, self._time, self._step_arg, 1)
         if status > _FMI2_WARNING:
             if status == _FMI2_DISCARD:
                 asked, last = self.instance.terminate_requested()
@@ -171,9 +176,8 @@ class FmuRuntime:
         self._get_into(self._watched, out, "get recorded variables", time)
 
     def _get_into(self, ports, dest: np.ndarray, what: str, time: float) -> None:
-        comp = self._component_arg
         for port, getter in ports:
-            status = getter(comp, *port.args)
+            status = getter(*port.call)
             if status > _FMI2_WARNING:
                 self._failed(f"{what} ({port.type})", _GET_NAME[port.type], status, time)
             dest[port.index] = port.view
