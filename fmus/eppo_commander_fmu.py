@@ -73,9 +73,18 @@ _OUTPUT_ROWS = {
     "cross_track": ("m", 0.0, "cross-track error to the current segment, positive to the right"),
 }
 OUTPUTS = tuple(support.Var(name, "output", *_OUTPUT_ROWS[name]) for name in OUTPUT_NAMES)
-PARAMETERS = tuple(support.Var(name, "parameter", unit,
-                       int(_DEFAULTS[name]) if fmi_type == "Integer" else float(_DEFAULTS[name]), description)
-                   for name, fmi_type, unit, description in flat_parameter_table())
+
+
+def _parameter_rows(var, values, table):
+    """The parameter rows (over a thousand: pythonfmu executes this text again at every
+    fmi2Instantiate, so they are built once per process, see support.once); ``var``, ``values``
+    and ``table`` are passed in from this text."""
+    return tuple(var(name, "parameter", unit, int(values[name]) if fmi_type == "Integer" else float(values[name]),
+                     description)
+                 for name, fmi_type, unit, description in table())
+
+
+PARAMETERS = once(f"{__name__} parameters", _parameter_rows, support.Var, _DEFAULTS, flat_parameter_table)
 TABLE = INPUTS + OUTPUTS + PARAMETERS
 check_table(TABLE)
 
