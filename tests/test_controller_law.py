@@ -82,6 +82,34 @@ def test_inversion_produces_tau_d_in_the_plant_model(cp, phi, theta, tau):
     np.testing.assert_allclose([L, M, N, Fz_up], tau, rtol=0, atol=1e-6 * scale)
 
 
+@pytest.mark.parametrize("airframe_set, payload, changes, phi, theta, tau", [
+    ("x-cell", 10.0, {}, -0.07, 0.02, (3.0, -5.0, 2.0, 520.0)),
+    ("x-cell", 13.0, {"xm": 0.03, "ym": -0.02, "tank_offset": 0.35}, 0.12, -0.08, (-9.0, 7.0, -4.0, 610.0)),
+    ("r50", 16.0, {"xm": -0.02, "ym": 0.015}, -0.05, 0.04, (12.0, -6.0, 5.0, 850.0)),
+])
+def test_inversion_with_the_loaded_hub_heights_produces_tau_d_in_the_loaded_plant(airframe_set, payload, changes,
+                                                                                  phi, theta, tau):
+    """With a payload the plant's hubs sit above the loaded CG (design.md section 2.4); the inversion
+    at the hub heights of loaded_hub_heights(m) gives the plant's moments, the empty airframe's miss."""
+    plant, cp = _airframe_and_controller(airframe_set, payload, **changes)
+    plant = dataclasses.replace(plant, airframe=dataclasses.replace(plant.airframe, S_fus_x=0.0, S_fus_y=0.0,
+                                                                    S_fus_z=0.0))
+    m = plant.airframe.mass_empty + payload
+    iterations = int(cp.gains.inversion_iterations)
+    R = rotation(phi, theta, 0.0)
+    scale = max(abs(v) for v in tau)
+
+    def produced(hub_heights):
+        Tm, Tt, a, b = invert_forces_moments(np.array(tau), phi, theta, cp.nominal, iterations,
+                                             hub_heights=hub_heights)
+        x = initial_state(plant, phi=phi, theta=theta, a_flap=a, b_flap=b)
+        (X, Y, Z), (L, M, N) = forces_moments(x, [Tm, Tt, 0, 0, 0, 0, 0, 0], plant)
+        return np.array([L, M, N, -(R @ np.array([X, Y, Z]))[2]])
+
+    np.testing.assert_allclose(produced(loaded_hub_heights(m, cp.nominal)), tau, rtol=0, atol=1e-6 * scale)
+    assert np.max(np.abs(produced(None) - np.array(tau))) > 0.1        # the empty airframe's heights: N m off
+
+
 def test_cyclic_solves_the_steady_flapping_equations(cp):
     nominal = dataclasses.replace(cp.nominal, A_lat=0.3, B_lon=-0.4)    # with cross terms
     inv = np.linalg.inv([[nominal.A_lon, nominal.A_lat], [nominal.B_lon, nominal.B_lat]])

@@ -33,9 +33,13 @@ def test_hover_step_matches_within_tolerance(hover_check):
     # the run really moves: the heading and climb offsets are followed, the roll reacts
     assert cc.nonlinear["psi"][-1] == pytest.approx(SETTINGS.crosscheck_psi_step, rel=0.02)
     assert cc.nonlinear["vh"][-1] == pytest.approx(SETTINGS.crosscheck_vh_step, rel=0.02)
-    # the lateral velocity moves (seen: 0.022 m/s; 0.22 m/s before the cyclic was retuned to keep
-    # part of the rotor's rate damping, which couples the heading and climb steps far less into it)
-    assert cc.errors_sampled["vy"]["excursion"] > 0.01
+    # the horizontal velocity moves, a little (seen: 2.9 mm/s; 32 mm/s while the inversion took the
+    # empty airframe's hub heights, whose roll-moment bias the roll integral took up after the start;
+    # 0.22 m/s before the cyclic was retuned to keep part of the rotor's rate damping)
+    assert cc.errors_sampled["vy"]["excursion"] > 0.001
+    # and the linear model follows it to a fraction of a mm/s (seen: 0.11 mm/s; 1.09 mm/s with the
+    # empty airframe's hub heights in the inversion: design.md section 4.4)
+    assert cc.errors_sampled["vx"]["max_abs_error"] < 3e-4
 
 
 

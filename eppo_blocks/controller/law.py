@@ -51,7 +51,7 @@ from eppo_blocks.controller.backstepping import BacksteppingTerms, adaptation_ra
 from eppo_blocks.controller.params import ControllerParams
 from eppo_blocks.frames import wrap_angle
 from eppo_blocks.controller.outer_loop import (earth_to_heading, heading_filter_acceleration, heading_frame_velocity_error,
-                         heading_to_earth, second_order_filter_acceleration, tilt_demands,
+                         heading_to_earth, loaded_hub_heights, second_order_filter_acceleration, tilt_demands,
                          vertical_filter_acceleration)
 from eppo_blocks.controller.rotor_inversion import RotorCommands, body_velocity, inversion_rates, rotor_commands
 
@@ -171,7 +171,9 @@ def _law(xc: list[float], uc: list[float], cp: ControllerParams, adapt: bool):
     p_inv, q_inv = inversion_rates(p, q, omega_d[0], omega_d[1], g.rate_cancellation)
     # The torque model sees the measured velocity as airspeed (no wind input; rotor_inversion).
     air = body_velocity(vx, vy, vh, phi, theta, psi)
-    cmd = rotor_commands(tau_d, phi, theta, p_inv, q_inv, n, c.flap_inv, int(g.inversion_iterations), air)
+    # The hubs sit above the loaded CG (design.md sections 2.4, 4.4): their heights at m_hat.
+    cmd = rotor_commands(tau_d, phi, theta, p_inv, q_inv, n, c.flap_inv, int(g.inversion_iterations), air,
+                         loaded_hub_heights(m_hat, n))
 
     xc_rate = [phi_d_rate, phi_d_acc, theta_d_rate, theta_d_acc, psi_d_rate, psi_d_acc, vh_d, vh_d_rate,
                *delta1, eta_x_rate, eta_y_rate, *lam_rate]

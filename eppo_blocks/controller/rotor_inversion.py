@@ -1,7 +1,8 @@
 """Step 3 of the flight controller: tau_d = [L, M, N, Fz] to (Tm, Tt, a_d, b_d) to (delta_lon, delta_lat).
 
 The force/moment model is the plant's (design.md section 2) with the controller's nominal values
-(hub heights of the empty airframe, no fuselage drag). With sigma the rotor direction and
+(no fuselage drag) and the hub heights hm, ht above the *loaded* centre of gravity at the
+estimated mass (:func:`eppo_blocks.controller.outer_loop.loaded_hub_heights`, design.md section 4.4). With sigma the rotor direction and
 Fz the upward component of the rotor force in the world frame::
 
     Fz = Tm (cos phi cos theta cos a cos b - sin theta sin a - sin phi cos theta sin b) - sigma sin phi cos theta Tt
@@ -155,9 +156,11 @@ def nominal_torque(Tm: float, uh2: float, w: float, nominal, vi: float | None = 
 
 
 def invert_forces_moments(tau_d, phi: float, theta: float, nominal, iterations: int,
-                          air_velocity: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> tuple[float, float, float, float]:
+                          air_velocity: tuple[float, float, float] = (0.0, 0.0, 0.0),
+                          hub_heights: tuple[float, float] | None = None) -> tuple[float, float, float, float]:
     """(Tm, Tt, a, b) that produce tau_d = [L, M, N, Fz] in the nominal model (module docstring);
-    ``air_velocity`` is (u, v, w) in body axes for the torque (:func:`nominal_torque`)."""
+    ``air_velocity`` is (u, v, w) in body axes for the torque (:func:`nominal_torque`),
+    ``hub_heights`` (hm, ht) above the CG (None: the empty airframe's, the nominal model's own)."""
     # C doubles when compiled (design.md section 11); Python ignores these annotations.
     L: float; M: float; N: float; Fz: float; sigma: float; lt: float; xm: float; ym: float; hm: float
     Cma: float; Cmb: float; sigma_ht: float; sigma_N: float; cfct: float; sfct: float; sigma_sfct: float
@@ -165,8 +168,10 @@ def invert_forces_moments(tau_d, phi: float, theta: float, nominal, iterations: 
     sa: float; ca: float; sb: float; cb: float; Tm_pos: float; Qm: float; hm_Tm: float
     L, M, N, Fz = map(float, tau_d)
     n = nominal
-    sigma, lt, xm, ym, hm, Cma, Cmb = n.rotor_direction, n.lt, n.xm, n.ym, n.hm, n.Cma, n.Cmb
-    sigma_ht, sigma_N = sigma * n.ht, sigma * N
+    sigma, lt, xm, ym, Cma, Cmb = n.rotor_direction, n.lt, n.xm, n.ym, n.Cma, n.Cmb
+    ht: float
+    hm, ht = (n.hm, n.ht) if hub_heights is None else hub_heights
+    sigma_ht, sigma_N = sigma * ht, sigma * N
     sf, cf, st, ct = math.sin(phi), math.cos(phi), math.sin(theta), math.cos(theta)
     sin, cos = math.sin, math.cos
     cfct, sfct, sigma_sfct = cf * ct, sf * ct, sigma * sf * ct
@@ -207,15 +212,18 @@ def inversion_rates(p: float, q: float, p_d: float, q_d: float, cancellation: fl
 
 
 def rotor_commands(tau_d, phi: float, theta: float, p: float, q: float, nominal, flap_matrix_inv: np.ndarray,
-                   iterations: int, air_velocity: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> RotorCommands:
+                   iterations: int, air_velocity: tuple[float, float, float] = (0.0, 0.0, 0.0),
+                   hub_heights: tuple[float, float] | None = None) -> RotorCommands:
     """Step 3 with the saturations of limits.toml (module docstring); ``p``, ``q`` are the rates
     the flapping model is inverted at (:func:`inversion_rates`), ``air_velocity`` the body
-    velocity (u, v, w) of the torque model (:func:`body_velocity`)."""
+    velocity (u, v, w) of the torque model (:func:`body_velocity`), ``hub_heights`` those of
+    :func:`invert_forces_moments`."""
     Tm_raw: float; Tt_raw: float; a_raw: float; b_raw: float; flap_max: float; Tt_max: float   # C doubles
     cyclic_max: float; a_d: float; b_d: float; Tm: float; Tt: float; lon_raw: float; lat_raw: float
     lon: float; lat: float
     n = nominal
-    Tm_raw, Tt_raw, a_raw, b_raw = invert_forces_moments(tau_d, phi, theta, n, iterations, air_velocity)
+    Tm_raw, Tt_raw, a_raw, b_raw = invert_forces_moments(tau_d, phi, theta, n, iterations, air_velocity,
+                                                               hub_heights)
     flap_max, Tt_max, cyclic_max = n.flap_max, n.Tt_max, n.cyclic_max
     a_d, b_d = min(max(a_raw, -flap_max), flap_max), min(max(b_raw, -flap_max), flap_max)
     Tm = min(max(Tm_raw, n.Tm_min), n.Tm_max)
