@@ -102,6 +102,23 @@ def test_planned_flight_flies_the_plan_without_obstacles(plan):
     assert planned_key(plan.runs[1]) == planned_key(wall)         # every method of the field shares it
 
 
+def test_planned_route_is_planned_with_the_run_s_commander_overrides(plan):
+    """A study that overrides the AvoidanceCommander's planner parameters gets the plan its FMU flies."""
+    from orchestrator.flight.system import COMMANDER
+    wall = plan.runs[0]
+    base = planned_route(wall)
+    wide = dataclasses.replace(wall, overrides={COMMANDER: {"safety.plan_buffer": 9.0, "safety_layer": 1}})
+    widened = planned_route(wide)
+    assert widened != base and len(widened) >= len(wall.scenario.route)
+    from eppo_blocks.commander.avoidance import AvoidanceCommanderBlock
+    from eppo_blocks.commander.params import from_flat, to_flat
+    s = wall.scenario.with_changes(method="shipped")
+    own = from_flat({**to_flat(s.commander_params()), "safety.plan_buffer": 9.0}, "test")
+    assert widened == tuple(tuple(map(float, w)) for w in AvoidanceCommanderBlock(own).safety_layer.plan.waypoints)
+    assert planned_key(wide) != planned_key(wall)
+    assert planned_route(wall) == base                                # the memo keeps them apart
+
+
 class _FakeExecutor:
     """Stands in for the flights: every flight 'reaches' the goal at route length / cruise + 10 s."""
 

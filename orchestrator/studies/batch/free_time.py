@@ -41,6 +41,7 @@ from pathlib import Path
 
 from eppo_blocks.commander.spray_logic import route_indices
 from orchestrator.flight.metrics import nominal_time
+from orchestrator.flight.system import COMMANDER
 from orchestrator.studies.batch.fields import route_length
 from orchestrator.studies.batch.study import Plan, RunSpec
 
@@ -96,15 +97,22 @@ _PLANS: dict[str, tuple] = {}      # planned waypoints by field digest (the meth
 
 
 def planned_route(spec: RunSpec) -> tuple[tuple[float, float], ...]:
-    """The shipped commander's planned waypoints for the run's field (the same for every method)."""
+    """The shipped commander's planned waypoints for the run's field (the same for every method),
+    with the run's own AvoidanceCommander parameters (a study's overrides of the planner's margin,
+    buffer or polygon, say, are what its FMU plans with)."""
     from eppo_blocks.commander.avoidance import AvoidanceCommanderBlock
+    from eppo_blocks.commander.params import from_flat, to_flat
     s = spec.scenario.with_changes(method="shipped")
+    overrides = {k: v for k, v in spec.overrides.get(COMMANDER, {}).items() if k != "safety_layer"}
     d = dataclasses.asdict(s)
     for k in ("origin", "name", "description"):
         d.pop(k, None)
-    key = hashlib.sha256(json.dumps(d, sort_keys=True, default=repr).encode()).hexdigest()
+    key = hashlib.sha256(json.dumps([d, overrides], sort_keys=True, default=repr).encode()).hexdigest()
     if key not in _PLANS:
-        waypoints = AvoidanceCommanderBlock(s.commander_params()).safety_layer.plan.waypoints
+        params = s.commander_params()
+        if overrides:
+            params = from_flat({**to_flat(params), **overrides}, f"run {spec.run_id}: {COMMANDER} parameters")
+        waypoints = AvoidanceCommanderBlock(params).safety_layer.plan.waypoints
         _PLANS[key] = tuple(tuple(map(float, w)) for w in waypoints)
     return _PLANS[key]
 
