@@ -9,6 +9,7 @@ build new arrays on every call.
 from __future__ import annotations
 
 import ctypes
+import weakref
 from pathlib import Path
 from typing import Mapping, Sequence
 
@@ -101,9 +102,20 @@ class FmuRuntime:
 
     # -- wiring -----------------------------------------------------------------------------
     def wire(self, inputs: Mapping[str, int], outputs: Mapping[str, int]) -> None:
-        """Bind input and output variable names to slots of the master's signal vector."""
+        """Bind input and output variable names to slots of the master's signal vector.
+
+        With a single port of Real inputs (outputs: of any one type), as our FMUs have, the step's
+        ``set_inputs`` (``read_outputs``) is a closure over that port's buffers and function: the
+        same calls without the loop and the attribute look-ups (about 0.2 us a call)."""
         self._inputs = self._ports(inputs, self._set)
         self._outputs = self._ports(outputs, self._get)
+        for name in ("set_inputs", "read_outputs"):          # a wiring before may have bound them
+            self.__dict__.pop(name, None)
+        failed = weakref.WeakMethod(self._failed)              # no cycle through the closures
+        if len(self._inputs) == 1 and self._inputs[0][0].type == "Real":
+            self.set_inputs = _real_setter(*self._inputs[0], failed)
+        if len(self._outputs) == 1:
+            self.read_outputs = _getter(*self._outputs[0], failed, "get outputs")
 
     def watch(self, names: Sequence[str]) -> None:
         """Declare the variables :meth:`read_watched` reads (the recorder's probes), in order."""
@@ -205,6 +217,30 @@ class FmuRuntime:
 
     def close(self) -> None:
         self.instance.close(remove=False)
+
+
+def _real_setter(port: _TypedPort, setter, failed):
+    """:meth:`FmuRuntime.set_inputs` for one port of Real inputs."""
+    index, view, call = port.index, port.view, port.call
+
+    def set_inputs(signals: np.ndarray, time: float) -> None:
+        signals.take(index, None, view, "clip")                # see FmuRuntime.set_inputs
+        status = setter(*call)
+        if status > _FMI2_WARNING:
+            failed()("set inputs (Real)", _SET_NAME["Real"], status, time)
+    return set_inputs
+
+
+def _getter(port: _TypedPort, getter, failed, what: str):
+    """:meth:`FmuRuntime.read_outputs` for one port."""
+    index, view, call, fmi_type = port.index, port.view, port.call, port.type
+
+    def read_outputs(dest: np.ndarray, time: float) -> None:
+        status = getter(*call)
+        if status > _FMI2_WARNING:
+            failed()(f"{what} ({fmi_type})", _GET_NAME[fmi_type], status, time)
+        dest[index] = view
+    return read_outputs
 
 
 def is_python_fmu(unzip_dir: Path | str) -> bool:
