@@ -111,6 +111,8 @@ class FmuRuntime:
         self._outputs = self._ports(outputs, self._get)
         for name in ("set_inputs", "read_outputs"):          # a wiring before may have bound them
             self.__dict__.pop(name, None)
+        if type(self)._ports is not FmuRuntime._ports:       # another edition's ports (FMI 3.0)
+            return
         failed = weakref.WeakMethod(self._failed)              # no cycle through the closures
         if len(self._inputs) == 1 and self._inputs[0][0].type == "Real":
             self.set_inputs = _real_setter(*self._inputs[0], failed)
