@@ -9,6 +9,7 @@ build new arrays on every call.
 from __future__ import annotations
 
 import ctypes
+import weakref
 from pathlib import Path
 from typing import Mapping, Sequence
 
@@ -42,6 +43,11 @@ class _TypedPort:
         self.count = ctypes.c_size_t(self.n)            # the call's nvr, converted once
         self.index = np.array(signal_index, dtype=np.intp)
         self.scratch = np.zeros(self.n)
+        # The call's arguments as ctypes "cparam" objects, made once: ctypes passes a cparam as
+        # it is, where each ctypes instance would cost it a new cparam (about 300 instructions)
+        # at every call. byref keeps the arrays alive; from_param converts nvr once.
+        self.args = (ctypes.byref(self.vrs), ctypes.c_size_t.from_param(self.n), ctypes.byref(self.values))
+        self.typed_args = (self.vrs, self.count, self.values)     # for functions that declare argtypes
 
 
 class FmuRuntime:
@@ -69,7 +75,9 @@ class FmuRuntime:
         self._watched: list[_TypedPort] = []
         slave = self.instance.slave
         self._component = ctypes.c_void_p(slave.component)
-        self._time, self._step = ctypes.c_double(), ctypes.c_double()   # doStep's arguments, set per call
+        self._component_arg = ctypes.c_void_p.from_param(slave.component)  # a cparam: see _TypedPort.args
+        self._time = ctypes.c_double()             # doStep's time, set per call
+        self._step_value, self._step_arg = None, None    # its step and the step's cparam, kept while it repeats
         raw = getattr(slave, "_functions", None) or {}      # fmpy's ctypes functions, if it has them
         if raw:
             raw = hot_path_functions(slave, [*_SET_NAME.values(), *_GET_NAME.values(), "fmi2DoStep"],
@@ -89,12 +97,27 @@ class FmuRuntime:
         self._set = {t: fn(name) for t, name in _SET_NAME.items()}
         self._get = {t: fn(name) for t, name in _GET_NAME.items()}
         self._do_step = fn("fmi2DoStep")
+        if not raw:                      # fmpy's checked methods convert by their argtypes: ctypes objects
+            self._component_arg = self._component
 
     # -- wiring -----------------------------------------------------------------------------
     def wire(self, inputs: Mapping[str, int], outputs: Mapping[str, int]) -> None:
-        """Bind input and output variable names to slots of the master's signal vector."""
+        """Bind input and output variable names to slots of the master's signal vector.
+
+        With a single port of Real inputs (outputs: of any one type), as our FMUs have, the step's
+        ``set_inputs`` (``read_outputs``) is a closure over that port's buffers and function: the
+        same calls without the loop and the attribute look-ups (about 0.2 us a call)."""
         self._inputs = self._ports(inputs, self._set)
         self._outputs = self._ports(outputs, self._get)
+        for name in ("set_inputs", "read_outputs"):          # a wiring before may have bound them
+            self.__dict__.pop(name, None)
+        if type(self)._ports is not FmuRuntime._ports:       # another edition's ports (FMI 3.0)
+            return
+        failed = weakref.WeakMethod(self._failed)              # no cycle through the closures
+        if len(self._inputs) == 1 and self._inputs[0][0].type == "Real":
+            self.set_inputs = _real_setter(*self._inputs[0], failed)
+        if len(self._outputs) == 1:
+            self.read_outputs = _getter(*self._outputs[0], failed, "get outputs")
 
     def watch(self, names: Sequence[str]) -> None:
         """Declare the variables :meth:`read_watched` reads (the recorder's probes), in order."""
@@ -110,6 +133,9 @@ class FmuRuntime:
         ports = []
         for fmi_type, (vrs, slots) in groups.items():
             port = _TypedPort(fmi_type, vrs, slots)
+            if self._component_arg is self._component:
+                port.args = port.typed_args
+            port.call = (self._component_arg, *port.args)      # the whole argument tuple, passed as is
             ports.append((port, functions[fmi_type]))
         return ports
 
@@ -128,20 +154,26 @@ class FmuRuntime:
         self.instance.exit(start_time)
 
     def set_inputs(self, signals: np.ndarray, time: float) -> None:
-        comp = self._component
         for port, setter in self._inputs:
+            # take(..., out, "clip") copies straight into the buffer: half the time of
+            # view[:] = signals[index] (which makes a new array), a third of take's default mode
+            # (which buffers out= for its bounds check); the slots are the plan's, all in range
             if port.type == "Real":
-                port.view[:] = signals[port.index]          # (faster than np.take(..., out=) at this size)
+                signals.take(port.index, None, port.view, "clip")
             else:
-                np.take(signals, port.index, out=port.scratch)
+                signals.take(port.index, None, port.scratch, "clip")
                 port.view[:] = np.rint(port.scratch) if port.type != "Boolean" else port.scratch != 0
-            status = setter(comp, port.vrs, port.count, port.values)
+            status = setter(*port.call)
             if status > _FMI2_WARNING:
                 self._failed(f"set inputs ({port.type})", _SET_NAME[port.type], status, time)
 
     def step(self, time: float, step: float) -> None:
-        self._time.value, self._step.value = time, step
-        status = self._do_step(self._component, self._time, self._step, 1)
+        if step != self._step_value:         # a component's step is the same at every call
+            self._step_value = step
+            self._step_arg = (ctypes.c_double.from_param(step) if self._component_arg is not self._component
+                              else ctypes.c_double(step))
+        self._time.value = time
+        status = self._do_step(self._component_arg, self._time, self._step_arg, 1)
         if status > _FMI2_WARNING:
             if status == _FMI2_DISCARD:
                 asked, last = self.instance.terminate_requested()
@@ -158,9 +190,8 @@ class FmuRuntime:
         self._get_into(self._watched, out, "get recorded variables", time)
 
     def _get_into(self, ports, dest: np.ndarray, what: str, time: float) -> None:
-        comp = self._component
         for port, getter in ports:
-            status = getter(comp, port.vrs, port.count, port.values)
+            status = getter(*port.call)
             if status > _FMI2_WARNING:
                 self._failed(f"{what} ({port.type})", _GET_NAME[port.type], status, time)
             dest[port.index] = port.view
@@ -188,6 +219,30 @@ class FmuRuntime:
 
     def close(self) -> None:
         self.instance.close(remove=False)
+
+
+def _real_setter(port: _TypedPort, setter, failed):
+    """:meth:`FmuRuntime.set_inputs` for one port of Real inputs."""
+    index, view, call = port.index, port.view, port.call
+
+    def set_inputs(signals: np.ndarray, time: float) -> None:
+        signals.take(index, None, view, "clip")                # see FmuRuntime.set_inputs
+        status = setter(*call)
+        if status > _FMI2_WARNING:
+            failed()("set inputs (Real)", _SET_NAME["Real"], status, time)
+    return set_inputs
+
+
+def _getter(port: _TypedPort, getter, failed, what: str):
+    """:meth:`FmuRuntime.read_outputs` for one port."""
+    index, view, call, fmi_type = port.index, port.view, port.call, port.type
+
+    def read_outputs(dest: np.ndarray, time: float) -> None:
+        status = getter(*call)
+        if status > _FMI2_WARNING:
+            failed()(f"{what} ({fmi_type})", _GET_NAME[fmi_type], status, time)
+        dest[index] = view
+    return read_outputs
 
 
 def is_python_fmu(unzip_dir: Path | str) -> bool:
