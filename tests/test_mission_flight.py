@@ -95,14 +95,6 @@ def test_next_swath_skips_the_dry_rest_of_the_swath_in_the_closed_loop(method, s
     assert skip["min_clearance_m"] > 0.0
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "since the velocity integral is held in the earth frame (design.md section 4) the return after the "
-    "turn-round in hover drifts 1.7 m off the reversed line (0.8 m with the heading-frame integral) and "
-    "sprays again for good only about 94 m east: 115 of the band's 184 m^2 stay dry (63.6 with the "
-    "heading-frame integral). Not the trim bias: with the hover-trim feed-forward the integral holds "
-    "nothing at hover, and a feed-forward of the whole calm-air trim at the measured speed still leaves "
-    "106 m^2 dry; it is what the integral charges along the still-turning nose as the return's speed "
-    "command rises, which the earth frame keeps as a sideways push (design.md section 9)"))
 def test_breakpoint_recovers_the_stretch_behind_the_obstacle_that_projection_leaves_dry():
     # Five swaths east along a 150 m strip, a pole on the third swath's line (north 20 m, east 75 m,
     # radius 1 m), flown by the shipped commander (its route detours round the pole close to the line).

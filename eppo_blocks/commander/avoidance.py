@@ -93,22 +93,28 @@ class CommanderState:
     """Internal state: route segment index, goal reached (sticky), committed [R7] side, and the
     safety layer's last yaw command (rad; NaN before its first step; unused with the layer off) and
     its disturbance observer's memory (design.md section 3c: the last measured and commanded
-    horizontal velocities, m/s, and the disturbance estimate, m/s2; NaN before the first step)."""
+    horizontal velocities, m/s, and the disturbance estimate, m/s2; NaN before the first step), and
+    whether it is turning round (the speed hold of a reversal, design.md section 3c) and the leg the last
+    turn round was onto (-2 none, -1 a mission's resume leg, else the planned segment)."""
     segment: int = 0
     goal_reached: bool = False
     side: int = SIDE_NONE
     psi_cmd: float = math.nan
     observer: tuple = (math.nan,) * 6     # (vx, vy, ux, uy, dx, dy)
+    turning: bool = False
+    turn_leg: int = -2
 
     def as_dict(self) -> dict:
         return {"segment": self.segment, "goal_reached": self.goal_reached, "side": self.side,
-                "psi_cmd": self.psi_cmd, "observer": list(self.observer)}
+                "psi_cmd": self.psi_cmd, "observer": list(self.observer), "turning": self.turning,
+                "turn_leg": self.turn_leg}
 
     @classmethod
     def from_dict(cls, state: Mapping) -> "CommanderState":
         return cls(int(state["segment"]), bool(state["goal_reached"]), int(state["side"]),
                    float(state.get("psi_cmd", math.nan)),
-                   tuple(float(v) for v in state.get("observer", (math.nan,) * 6)))
+                   tuple(float(v) for v in state.get("observer", (math.nan,) * 6)),
+                   bool(state.get("turning", False)), int(state.get("turn_leg", -2)))
 
 
 @dataclass(frozen=True)

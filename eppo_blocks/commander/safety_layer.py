@@ -39,7 +39,7 @@ from dataclasses import replace
 from typing import TYPE_CHECKING
 
 from eppo_blocks.frames import wrap_angle
-from eppo_blocks.commander.guidance import advance_segment, make_segments, nominal_guidance
+from eppo_blocks.commander.guidance import Segment, advance_segment, make_segments, nominal_guidance
 from eppo_blocks.commander.obstacles import CLASS_NONE, CLASS_TALL, SHAPE_CONE, SHAPE_CUBOID, signed_clearance
 from eppo_blocks.commander.potential import NO_FORCE, improved_force, traditional_force
 from eppo_blocks.commander.route_planner import clear_waypoints, footprint, footprint_clearance, plan_route
@@ -200,6 +200,7 @@ class SafetyLayer:
         psi_cmd = wrap_angle(psi_prev + turn)
 
         side_speed_cmd = 0.0
+        turning, turn_leg = False, -2
         if capture_heading or reached:
             # at rest after the goal the hold makes up the estimate both ways: no braking left to misjudge
             holding = reached and speed < s.turn_speed
@@ -208,6 +209,14 @@ class SafetyLayer:
                 side_speed_cmd = self._side_speed(goal, x, y, psi, psi_cmd, speed_cmd, constraints, dist)
         else:
             speed_cmd = self._speed_along_heading(ux, uy, speed_u, psi, psi_cmd, constraints)
+            turning = self._turning_round(state.turning, target, psi)
+            if turning:                   # [S4] stop, yaw, go: no speed ahead until the nose is on the course
+                speed_cmd = min(speed_cmd, 0.0)
+            leg_id = -1 if active is not None else k
+            turn_leg = leg_id if turning or state.turn_leg == leg_id else -2
+            if turn_leg == leg_id and not turning and s.reversal_side_hold:     # [S5] then held on the leg's line
+                side_speed_cmd = self._line_side_speed(segs[0 if active else k], x, y, psi, psi_cmd, speed_cmd,
+                                                       constraints, dist)
         vh_cmd = min(max(max(gd.vh + fh, self._climb(x, y, h, vx, vy)), -c.vh_down_max), c.vh_up_max)
 
         dominant = -1
@@ -231,8 +240,34 @@ class SafetyLayer:
             cx, cy = cx - side_speed_cmd * math.sin(psi), cy + side_speed_cmd * math.cos(psi)
         observer = (vx, vy, cx, cy) + dist if dt is not None else state.observer
         new_state = replace(state, segment=k, goal_reached=reached, side=0,
-                            psi_cmd=psi_cmd if dt is not None else state.psi_cmd, observer=observer)
+                            psi_cmd=psi_cmd if dt is not None else state.psi_cmd, observer=observer,
+                            turning=turning if dt is not None else state.turning,
+                            turn_leg=turn_leg if dt is not None else state.turn_leg)
         return Evaluation(outputs, new_state, gd, forces, clearances)
+
+    def _turning_round(self, turning: bool, course: float, psi: float) -> bool:
+        """[S4] whether the layer is turning round (design.md section 3c): from the step at which the course
+        it steers for (u's direction) lies at least reversal_angle from the measured yaw (a route that
+        reverses: a breakpoint's return leg, the way forwards after it, a planned pocket) until the nose is
+        within align_band of the course. Meanwhile the speed ahead is held at 0 (braking backwards is
+        kept): the nose turns in place, as a multirotor's stop-and-turn waypoint mode turns (stop, yaw,
+        go), instead of accelerating along a nose still short of the new leg, which charges the
+        controller's earth-frame velocity integral across the leg (design.md section 9)."""
+        s = self.s
+        error = abs(wrap_angle(course - psi))
+        return (turning or error >= s.reversal_angle) and error > s.align_band
+
+    def _line_side_speed(self, seg, x, y, psi, psi_cmd, speed_cmd, constraints, dist) -> float:
+        """[S5] side speed that holds the helicopter on the line of ``seg`` after a turn round: the goal
+        hold of :meth:`_side_speed` aimed at the foot of the perpendicular from H on the line, F = H - e n
+        (e the cross-track error, n = (-u_y, u_x) the line's right normal), so w = (F - H) . r(psi_cmd) /
+        side_hold_time - tau_lag d_hat . r(psi_cmd) ~ -e / side_hold_time along the line: a proportional
+        position-to-velocity loop across the line (as ArduPilot's AC_PosControl), the line of sight steering
+        along it; cut to the barriers by the same bisection."""
+        _, e = seg.along_cross(x, y)
+        fx, fy = x + e * seg.uy, y - e * seg.ux
+        foot = Segment(fx, fy, fx, fy, 0.0, seg.ux, seg.uy, seg.bearing)     # the aim point (_side_speed reads bx, by)
+        return self._side_speed(foot, x, y, psi, psi_cmd, speed_cmd, constraints, dist)
 
     def _capture_heading(self, goal, gd) -> float:
         """[S5] heading of the goal capture: line of sight to the last leg's line beyond the goal,

@@ -69,6 +69,16 @@ class SafetyConstants:
                                     min=0.0, min_open=True, max=100.0)
     min_speed: float = param("m/s", "[S5] least nominal speed of the ramps and of the heading-error slow-down "
                              "(the barrier filter may still command less)", min=0.0, min_open=True, max=10.0)
+    reversal_angle: float = param("rad", "[S4] turn round (stop, yaw, go): once the course the layer steers for lies at "
+                                  "least this far from the nose (a route that reverses), the speed ahead is held at 0 "
+                                  "until the nose is within align_band of the course (design.md section 3c)",
+                                  min=0.0, min_open=True, max=3.1416)
+    align_band: float = param("rad", "[S4] turn round: the nose within this of the course ends the hold (0: the "
+                              "course exactly)", min=0.0, max=1.5708)
+    reversal_side_hold: float = param("1", "[S5] 1: from a turn round (reversal_angle) to the end of the leg it turned "
+                                      "onto, side_speed_cmd holds the helicopter on the leg's line (the goal hold's "
+                                      "side_hold_time and side_speed_max, within the barriers); 0: the line of sight "
+                                      "alone", min=0.0, max=1.0, integer=True)
     reactive_reach: float = param("m", "[S2] reach (beyond the minimum safety distance) of the improved field "
                                   "of tall obstacles under the layer (the route keeps clear of it)",
                                   min=0.0, min_open=True, max=1e3)
