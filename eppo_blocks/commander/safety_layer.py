@@ -214,7 +214,7 @@ class SafetyLayer:
                 speed_cmd = min(speed_cmd, 0.0)
             leg_id = -1 if active is not None else k
             turn_leg = leg_id if turning or state.turn_leg == leg_id else -2
-            if turn_leg == leg_id and not turning and s.reversal_side_hold:     # [S5] then held on the leg's line
+            if turn_leg == -1 and not turning and s.reversal_side_hold:     # [S5] then held on the resume leg's line
                 side_speed_cmd = self._line_side_speed(segs[0 if active else k], x, y, psi, psi_cmd, speed_cmd,
                                                        constraints, dist)
         vh_cmd = min(max(max(gd.vh + fh, self._climb(x, y, h, vx, vy)), -c.vh_down_max), c.vh_up_max)
@@ -258,16 +258,23 @@ class SafetyLayer:
         return (turning or error >= s.reversal_angle) and error > s.align_band
 
     def _line_side_speed(self, seg, x, y, psi, psi_cmd, speed_cmd, constraints, dist) -> float:
-        """[S5] side speed that holds the helicopter on the line of ``seg`` after a turn round: the goal
-        hold of :meth:`_side_speed` aimed at the foot of the perpendicular from H on the line, F = H - e n
-        (e the cross-track error, n = (-u_y, u_x) the line's right normal), so w = (F - H) . r(psi_cmd) /
-        side_hold_time - tau_lag d_hat . r(psi_cmd) ~ -e / side_hold_time along the line: a proportional
-        position-to-velocity loop across the line (as ArduPilot's AC_PosControl), the line of sight steering
-        along it; cut to the barriers by the same bisection."""
+        """[S5] side speed that holds the helicopter on the line of ``seg`` (a resume leg) after a turn round:
+        the goal hold of :meth:`_side_speed` aimed at the foot of the perpendicular from H on the line,
+        F = H - e n (e the cross-track error, n = (-u_y, u_x) the line's right normal),
+
+            w = sat((F - H) . r(psi_cmd) / side_hold_time - tau_lag d_hat . r(psi_cmd), side_speed_max),
+
+        ~ -e / side_hold_time along the line: a proportional position-to-velocity loop across the line (as
+        ArduPilot's AC_PosControl), the line of sight steering along it; cut to the barriers by the same
+        bisection. 0 where the compensation would reverse the position term (w (F - H) . r < 0): just after
+        the turn in place the estimate d_hat still holds the turn's own residual (the lag model does not
+        model the yaw), and a side speed away from the line is never what the hold is for (design.md 3c)."""
         _, e = seg.along_cross(x, y)
         fx, fy = x + e * seg.uy, y - e * seg.ux
         foot = Segment(fx, fy, fx, fy, 0.0, seg.ux, seg.uy, seg.bearing)     # the aim point (_side_speed reads bx, by)
-        return self._side_speed(foot, x, y, psi, psi_cmd, speed_cmd, constraints, dist)
+        w = self._side_speed(foot, x, y, psi, psi_cmd, speed_cmd, constraints, dist)
+        towards = -math.sin(psi_cmd) * (fx - x) + math.cos(psi_cmd) * (fy - y)
+        return 0.0 if w * towards < 0.0 else w
 
     def _capture_heading(self, goal, gd) -> float:
         """[S5] heading of the goal capture: line of sight to the last leg's line beyond the goal,
