@@ -56,7 +56,8 @@ _OUTPUT_ROWS = {
     "vh_cmd": ("m/s", 0.0, "vertical-speed command (up-positive), within [-vh_down_max, vh_up_max]"),
     "speed_cmd": ("m/s", 0.0, "horizontal-speed command along psi_cmd: cruise, slowing to 0 at the goal"),
     "side_speed_cmd": ("m/s", 0.0, "side-speed command across psi_cmd, right-positive: the shipped commander's "
-                                   "position hold at the goal (design.md section 3c); 0 for the paper's fields"),
+                                   "position hold at the goal and on a mission's resume leg after a turn round "
+                                   "(design.md section 3c); 0 for the paper's fields"),
     "spray_cmd": ("1", 0.0, "nozzle command, fraction of the nominal flow: 1 while flying the route, 0 once the goal "
                             "is reached; with spray_logic = 1 the mission's rules (design.md section 9)"),
     "dominant_index": ("", -1, "index of the obstacle with the largest acting force, -1 if none acts"),

@@ -77,7 +77,7 @@ def strip_with_pole(resume: str):
 
 @pytest.mark.parametrize("method, saved_s, saved_m, same_percent", [
     ("improved", 10.0, 20.0, 5.0),        # measured: 249.4 s against 274.2 s, 808.9 m against 856.8 m
-    ("shipped", 3.0, 10.0, 1.0),          # 270.3 s against 276.1 s, 833.7 m against 852.2 m
+    ("shipped", 3.0, 10.0, 1.0),          # 267.5 s against 272.7 s, 832.5 m against 850.3 m
 ])
 def test_next_swath_skips_the_dry_rest_of_the_swath_in_the_closed_loop(method, saved_s, saved_m, same_percent):
     # Five swaths east along a 150 m strip, a pole on the third swath's line (north 20 m, east 75 m): the
@@ -116,13 +116,14 @@ def test_breakpoint_recovers_the_stretch_behind_the_obstacle_that_projection_lea
     area, dry_proj = missed(runs["projection"], 86.0, 109.0)
     _, dry_bp = missed(runs["breakpoint"], 86.0, 109.0)
     assert area == pytest.approx(184.0)
-    assert dry_proj >= 0.9 * area                                             # measured 181.9 m^2
-    assert dry_bp <= 0.5 * area                                               # 63.6 m^2: 118 m^2 recovered
+    assert dry_proj >= 0.9 * area                                             # measured 179.4 m^2
+    # 21.9 m^2 (the turn round: stop, yaw, go and the line hold on the return, design.md 3c; 117.2 without)
+    assert dry_bp <= 0.5 * area
     # within return_clearance of the pole both leave the line dry (the return leg stops at B')
     near, near_proj = missed(runs["projection"], 76.0, 86.0)
     assert near_proj >= 0.9 * near and missed(runs["breakpoint"], 76.0, 86.0)[1] >= 0.9 * near
     a, b = runs["projection"].summary, runs["breakpoint"].summary
     assert a["completed"] and b["completed"] and b["min_clearance_m"] > 0.0
-    assert b["missed_area_m2"] < a["missed_area_m2"] - 100.0                  # 299.9 against 439.6 m^2
-    assert a["job_time_s"] < b["job_time_s"] < a["job_time_s"] + 60.0         # the return costs 303.8 against 276.1 s
+    assert b["missed_area_m2"] < a["missed_area_m2"] - 100.0                  # 274.1 against 407.2 m^2
+    assert a["job_time_s"] < b["job_time_s"] < a["job_time_s"] + 60.0         # the return costs 302.2 against 272.6 s
 

@@ -31,6 +31,10 @@ parameters in models/safety.toml (:class:`~eppo_blocks.commander.safety_params.S
    both distances taken after the lag (d - ramp_lag |v|). After the goal: heading held, a drift
    beyond goal_radius flown back at most min_speed. At the goal (the capture's last metres and
    after it) side_speed_cmd holds the position across the heading (:meth:`SafetyLayer._side_speed`).
+   Where the course lies reversal_angle or more behind the nose the layer turns round: no speed ahead
+   until the nose is within align_band of the course (stop, yaw, go), then, on a mission's resume leg,
+   side_speed_cmd holds the helicopter on the leg's line (:meth:`SafetyLayer._turning_round`,
+   :meth:`SafetyLayer._line_side_speed`; design.md section 3c).
 """
 from __future__ import annotations
 

@@ -75,10 +75,10 @@ class SafetyConstants:
                                   min=0.0, min_open=True, max=3.1416)
     align_band: float = param("rad", "[S4] turn round: the nose within this of the course ends the hold (0: the "
                               "course exactly)", min=0.0, max=1.5708)
-    reversal_side_hold: float = param("1", "[S5] 1: from a turn round (reversal_angle) to the end of the leg it turned "
-                                      "onto, side_speed_cmd holds the helicopter on the leg's line (the goal hold's "
-                                      "side_hold_time and side_speed_max, within the barriers); 0: the line of sight "
-                                      "alone", min=0.0, max=1.0, integer=True)
+    reversal_side_hold: float = param("1", "[S5] 1: after a turn round (reversal_angle) onto a mission's resume leg, "
+                                      "to the leg's end, side_speed_cmd holds the helicopter on the leg's line (the goal "
+                                      "hold's side_hold_time and side_speed_max, within the barriers, never away from the "
+                                      "line); 0: the line of sight alone", min=0.0, max=1.0, integer=True)
     reactive_reach: float = param("m", "[S2] reach (beyond the minimum safety distance) of the improved field "
                                   "of tall obstacles under the layer (the route keeps clear of it)",
                                   min=0.0, min_open=True, max=1e3)
