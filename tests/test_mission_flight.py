@@ -117,13 +117,13 @@ def test_breakpoint_recovers_the_stretch_behind_the_obstacle_that_projection_lea
     _, dry_bp = missed(runs["breakpoint"], 86.0, 109.0)
     assert area == pytest.approx(184.0)
     assert dry_proj >= 0.9 * area                                             # measured 179.4 m^2
-    # 21.9 m^2 (the turn round: stop, yaw, go and the line hold on the return, design.md 3c; 117.2 without)
+    # 21.9 m^2 (the turn round: stop, yaw, go and the line hold on the return, design.md 3c; 115.2 without)
     assert dry_bp <= 0.5 * area
     # within return_clearance of the pole both leave the line dry (the return leg stops at B')
     near, near_proj = missed(runs["projection"], 76.0, 86.0)
     assert near_proj >= 0.9 * near and missed(runs["breakpoint"], 76.0, 86.0)[1] >= 0.9 * near
     a, b = runs["projection"].summary, runs["breakpoint"].summary
     assert a["completed"] and b["completed"] and b["min_clearance_m"] > 0.0
-    assert b["missed_area_m2"] < a["missed_area_m2"] - 100.0                  # 274.1 against 407.2 m^2
-    assert a["job_time_s"] < b["job_time_s"] < a["job_time_s"] + 60.0         # the return costs 302.2 against 272.6 s
+    assert b["missed_area_m2"] < a["missed_area_m2"] - 100.0                  # 267.1 against 405.2 m^2
+    assert a["job_time_s"] < b["job_time_s"] < a["job_time_s"] + 60.0         # the return costs 302.2 against 272.7 s
 
