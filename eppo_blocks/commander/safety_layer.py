@@ -219,8 +219,7 @@ class SafetyLayer:
             leg_id = -1 if active is not None else k
             turn_leg = leg_id if turning or state.turn_leg == leg_id else -2
             if turn_leg == -1 and not turning and s.reversal_side_hold:     # [S5] then held on the resume leg's line
-                side_speed_cmd = self._line_side_speed(segs[0 if active else k], x, y, psi, psi_cmd, speed_cmd,
-                                                       constraints, dist)
+                side_speed_cmd = self._line_side_speed(segs[0], x, y, psi, psi_cmd, speed_cmd, constraints, dist)
         vh_cmd = min(max(max(gd.vh + fh, self._climb(x, y, h, vx, vy)), -c.vh_down_max), c.vh_up_max)
 
         dominant = -1
