@@ -35,7 +35,7 @@ class SafetyConstants:
                                      "0: the term's lower bound 0", min=0.0, max=1.0, integer=True)
     barrier_model: float = param("1", "[S1] 1: the barriers' lag allowance on the commander's model state v_hat of "
                                  "the lag model (v_hat' = (u - v_hat) / tau_lag + d_hat, u the filter's output), "
-                                 "not on the measured velocity; 0: on the measured velocity (the former form); "
+                                 "not on the measured velocity; 0: on the measured velocity (the default); "
                                  "design.md section 3c", min=0.0, max=1.0, integer=True)
     plan_buffer: float = param("m", "[S3] route planner: inflation of the tall obstacles' safety areas beyond "
                                "the margin, plus plan_time * cruise_speed", min=0.0, max=100.0)
