@@ -77,3 +77,27 @@ def test_the_line_hold_closes_the_cross_track_error_of_the_leg():
     assert -0.6 / k.side_hold_time + k.tau_lag * 0.5 > 0.0        # (the hold alone would push away)
     assert layer._line_side_speed(leg, 10.0, 0.6, 0.0, 0.0, 3.0, [], (0.0, -0.5)) == 0.0
     assert layer._line_side_speed(leg, 10.0, -9.0, 0.0, 0.0, 3.0, [], (0.0, 0.0)) == pytest.approx(k.side_speed_max)
+
+
+def test_the_turn_round_never_stands_still_where_standing_still_breaks_a_barrier():
+    """Closing on a tall area at speed, u = 0 is outside its half-plane (g . u >= b > 0): the turn
+    round's hold must not override the barrier there ([S1] before [S4]); the speed along a nose that
+    points away from the area is kept (a helicopter braking in a turn beside a wall drifted into its
+    safety area with the hold: hard mission 197, 0.46 m)."""
+    doc = dict(name="turn", stop_time=60.0, payload="payload_10kg", cruise_speed=4.0, spray_height=3.0,
+               route=ROUTE, method="shipped", safety={"plan_keep_line": 0.0},
+               obstacles=[dict(name="pole", shape="cylinder", x=15.0, y=-14.0, height=10.0, radius=1.0)])
+    block = AvoidanceCommanderBlock(scenario_from_mapping(doc, "test_safety_turn_round").commander_params())
+    psi = math.radians(60.0)                                   # nose north-east, away from the pole (west)
+    block.state = dataclasses.replace(block.state, segment=1, psi_cmd=psi, turning=True)
+    y = {"x": 15.0, "y": -10.5, "h": 3.0, "vx": 0.0, "vy": -2.5, "vh": 0.0, "psi": psi}   # closing at 2.5 m/s
+    layer = block.safety_layer
+    constraints = layer.constraints(y["x"], y["y"], y["h"], y["vx"], y["vy"], y["vh"])
+    assert max(b for _, _, b in constraints) > 0.0             # standing still is outside the barrier
+    out = block.step(y, DT)
+    assert block.state.turning                                 # still turning round (the nose is far off)
+    assert out["speed_cmd"] > 0.5                              # the barrier's escape along the nose is kept
+    # far from the pole the same turn round holds the speed ahead at 0
+    block.state = dataclasses.replace(block.state, segment=1, psi_cmd=psi, turning=True)
+    out = block.step(dict(y, y=-5.0, vy=0.0), DT)
+    assert block.state.turning and out["speed_cmd"] <= 0.0

@@ -65,6 +65,15 @@ def _within_barriers(constraints, psi: float, psi_cmd: float, speed: float, side
     return math.hypot(speed, side) <= heading_speed_limit(constraints, psi + beta, psi_cmd + beta)
 
 
+def _at_rest_within_barriers(constraints) -> bool:
+    """[S1] whether u = 0 meets every half-plane g . u >= b (every b <= 0: the state is inside each
+    barrier's safe set psi_i >= 0 and not closing faster than its lag allowance)."""
+    for constraint in constraints:
+        if constraint[2] > 0.0:
+            return False
+    return True
+
+
 def _bounding_radius(ob) -> float:
     """Radius of a vertical cylinder round the obstacle's area (a lower bound of the clearance)."""
     if ob.shape == SHAPE_CONE:
@@ -215,7 +224,10 @@ class SafetyLayer:
         else:
             speed_cmd = self._speed_along_heading(ux, uy, speed_u, psi, psi_cmd, constraints)
             turning = self._turning_round(state.turning, target, psi)
-            if turning:                   # [S4] stop, yaw, go: no speed ahead until the nose is on the course
+            # [S4] stop, yaw, go: no speed ahead until the nose is on the course, where standing still
+            # meets every barrier ([S1] first: closing on an area, u = 0 may be outside a half-plane,
+            # g.u >= b > 0, and the barrier's own speed along the heading is kept)
+            if turning and _at_rest_within_barriers(constraints):
                 speed_cmd = min(speed_cmd, 0.0)
             leg_id = -1 if active is not None else k
             turn_leg = leg_id if turning or state.turn_leg == leg_id else -2
