@@ -16,9 +16,11 @@ import numpy as np
 
 from eppo_blocks.commander.avoidance import AvoidanceCommanderBlock
 from eppo_blocks.commander.obstacles import SHAPE_CONE, SHAPE_CUBOID, SHAPE_CYLINDER, Obstacle, signed_clearance
-from eppo_blocks.commander.safety_filter import barrier_constraint, clearance_curvature, clearance_gradient, filter_velocity
+from eppo_blocks.commander.safety_filter import clearance_curvature, filter_velocity
 from eppo_blocks.scenario import load_scenario
 from models import model_path
+
+from barrier_points import point_constraints
 
 MARGIN, TAU, ALPHA, DT = 1.0, 2.0, 0.6, 0.02
 
@@ -65,13 +67,8 @@ def fly_gap(curvature: bool, speed=6.0, start=-40.0, end=40.0):
     p, v = np.array([start, 0.0]), np.array([speed, 0.0])
     least_v, worst_psi, worst_c, n = math.inf, math.inf, math.inf, 0
     while p[0] < end and n < 100000:
-        cons = []
-        for ob in GAP:
-            c, gx, gy, gz = clearance_gradient(ob, p[0], p[1], 3.0)
-            kappa = clearance_curvature(ob, p[0], p[1], 3.0, v[0], v[1]) if curvature else 0.0
-            psi, cst = barrier_constraint(c, gx, gy, gz, v[0], v[1], 0.0, MARGIN, TAU, ALPHA, kappa)
-            worst_psi, worst_c = min(worst_psi, psi), min(worst_c, c)
-            cons.append(cst)
+        cons, least_psi, least_c = point_constraints(GAP, p, v, curvature, MARGIN, TAU, ALPHA)
+        worst_psi, worst_c = min(worst_psi, least_psi), min(worst_c, least_c)
         ux, uy, ok = filter_velocity(speed, 0.0, cons)
         assert ok
         v = v + DT * (np.array([ux, uy]) - v) / TAU

@@ -16,8 +16,10 @@ import pytest
 
 from eppo_blocks.commander.obstacles import SHAPE_CONE, SHAPE_CUBOID, SHAPE_CYLINDER, Obstacle, signed_clearance
 from eppo_blocks.commander.route_planner import Footprint, footprint, plan_route, point_clearance, segment_clearance
-from eppo_blocks.commander.safety_filter import (arc_min_cos, barrier_constraint, clearance_curvature, clearance_gradient,
+from eppo_blocks.commander.safety_filter import (arc_min_cos, clearance_gradient,
                                        filter_velocity, heading_speed_limit)
+
+from barrier_points import point_constraints
 
 
 def random_obstacle(rng, cx=0.0, cy=0.0, spread=30.0):
@@ -99,13 +101,8 @@ def lag_flight(obstacles, start, goal, speed, filtered=True, steps=4000, curvatu
     for _ in range(steps):
         d = np.array(goal) - p
         u = speed * d / max(np.linalg.norm(d), 1e-9)
-        cons = []
-        for ob in obstacles:
-            c, gx, gy, gz = clearance_gradient(ob, p[0], p[1], 3.0)
-            kappa = clearance_curvature(ob, p[0], p[1], 3.0, v[0], v[1]) if curvature else 0.0
-            psi, cst = barrier_constraint(c, gx, gy, gz, v[0], v[1], 0.0, MARGIN, TAU, ALPHA, kappa)
-            worst_psi, worst_c = min(worst_psi, psi), min(worst_c, c)
-            cons.append(cst)
+        cons, least_psi, least_c = point_constraints(obstacles, p, v, curvature, MARGIN, TAU, ALPHA)
+        worst_psi, worst_c = min(worst_psi, least_psi), min(worst_c, least_c)
         if filtered:
             ux, uy, _ = filter_velocity(u[0], u[1], cons)
             u = np.array([ux, uy])
